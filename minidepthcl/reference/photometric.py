@@ -116,6 +116,15 @@ def photometric_error(target: np.ndarray, pred: np.ndarray, rho: float = 0.85) -
     return (rho * dssim + (1.0 - rho) * l1).mean(axis=1, keepdims=True)
 
 
+#: Errors within this of each other count as a tie, and a tie keeps the pixel (``automask`` True). At the
+#: identity pose of a zero-initialised pose head every warped source equals its unwarped source up to
+#: rounding, so an exact comparison would let rounding choose which pixels train (about half, differently in
+#: NumPy and Torch, float32 and float64); a strict tie-to-identity rule would mask every pixel and leave no
+#: gradient at all. 1e-3 is well above float32 rounding of the error at 192x640 and small next to typical
+#: errors (0.05-0.3).
+AUTOMASK_TIE_TOLERANCE = 1e-3
+
+
 def min_reprojection(
     target: np.ndarray, warped: np.ndarray, sources: np.ndarray | None, rho: float = 0.85
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -124,12 +133,14 @@ def min_reprojection(
     Per pixel, ``reproj = min_j P(target, warped_j)`` (occlusion / out-of-view handling) and
     ``ident = min_j P(target, sources_j)`` (the unwarped sources, monodepth2's automasking). Then::
 
-        automask = reproj < ident                       # strict: a tie goes to identity (pixel masked)
-        loss_map = where(automask, reproj, ident)       # == min over all 2S candidates
+        automask = reproj < ident + AUTOMASK_TIE_TOLERANCE   # identity must win clearly to mask a pixel
+        loss_map = where(automask, reproj, ident)
 
     A masked pixel (``automask`` False) contributes its identity error, which depends on no prediction and so
     carries no gradient to depth or pose. Unlike monodepth2 no random noise is added to the identity errors to
-    break ties (DESIGN.md; ``docs/errata.md``), so the result is deterministic.
+    break ties (DESIGN.md; ``docs/errata.md``): near-ties (within ``AUTOMASK_TIE_TOLERANCE``) keep the
+    pixel, deterministically. ``loss_map`` is the min over all 2S candidates except at such near-ties, where
+    it is the warped error (at most ``AUTOMASK_TIE_TOLERANCE`` above the minimum).
 
     Args:
         target: ``(B, C, H, W)`` target image ``I_t``.
@@ -165,5 +176,5 @@ def min_reprojection(
     check_float("sources", sources)
     check_finite("sources", bool(np.isfinite(sources).all()))
     ident = np.min([photometric_error(target, sources[:, j], rho) for j in range(dims["S"])], axis=0)
-    automask = reproj < ident
+    automask = reproj < ident + AUTOMASK_TIE_TOLERANCE
     return np.where(automask, reproj, ident), automask

@@ -10,7 +10,14 @@ from hypothesis import given
 from hypothesis import strategies as st
 from ref_helpers import PROPERTY, seeds, sizes
 
-from minidepthcl.reference.photometric import SSIM_C1, SSIM_C2, min_reprojection, photometric_error, ssim
+from minidepthcl.reference.photometric import (
+    AUTOMASK_TIE_TOLERANCE,
+    SSIM_C1,
+    SSIM_C2,
+    min_reprojection,
+    photometric_error,
+    ssim,
+)
 from minidepthcl.reference.smoothness import smoothness_loss
 
 unit = st.floats(0.0, 1.0)
@@ -109,15 +116,18 @@ def test_photometric_error_positive_where_images_differ(seed, rho):
 
 @PROPERTY
 @given(seed=seeds, n_sources=st.integers(1, 3), rho=rhos)
-def test_loss_map_is_the_min_over_all_candidates(seed, n_sources, rho):
+def test_loss_map_is_the_min_over_all_candidates_up_to_near_ties(seed, n_sources, rho):
     rng = np.random.default_rng(seed)
     target = rng.random((2, 3, 4, 5))
     warped, sources = rng.random((2, n_sources, 3, 4, 5)), rng.random((2, n_sources, 3, 4, 5))
     loss, mask = min_reprojection(target, warped, sources, rho)
     reproj = [photometric_error(target, warped[:, j], rho) for j in range(n_sources)]
     ident = [photometric_error(target, sources[:, j], rho) for j in range(n_sources)]
-    np.testing.assert_array_equal(loss, np.min(reproj + ident, axis=0))
-    np.testing.assert_array_equal(mask, np.min(reproj, axis=0) < np.min(ident, axis=0))
+    best_reproj, best_ident = np.min(reproj, axis=0), np.min(ident, axis=0)
+    np.testing.assert_array_equal(mask, best_reproj < best_ident + AUTOMASK_TIE_TOLERANCE)
+    np.testing.assert_array_equal(loss, np.where(mask, best_reproj, best_ident))
+    clear = np.abs(best_reproj - best_ident) > AUTOMASK_TIE_TOLERANCE  # away from near-ties: the plain min
+    np.testing.assert_array_equal(loss[clear], np.min(reproj + ident, axis=0)[clear])
     assert loss.shape == mask.shape == (2, 1, 4, 5) and mask.dtype == bool
 
 
@@ -133,12 +143,24 @@ def test_automask_selects_identity_where_a_source_equals_the_target(seed, which)
     np.testing.assert_array_equal(loss, 0.0)
 
 
-def test_automask_ties_go_to_identity():
+def test_automask_ties_keep_the_pixel():
+    """At the identity pose warped == sources: every pixel ties and trains (strict '<' masks them all)."""
     rng = np.random.default_rng(3)
     target, sources = rng.random((1, 3, 4, 5)), rng.random((1, 2, 3, 4, 5))
     loss, mask = min_reprojection(target, sources.copy(), sources)  # warped == sources: reproj == ident
-    assert not mask.any()
+    assert mask.all()
     np.testing.assert_array_equal(loss, min_reprojection(target, sources, None)[0])
+
+
+def test_automask_tie_tolerance_boundary():
+    """A pixel is masked only when the identity error is lower by more than AUTOMASK_TIE_TOLERANCE."""
+    target = np.zeros((1, 1, 2, 2))
+    sources = np.zeros((1, 1, 1, 2, 2))  # identity error 0
+    # L1 only (rho = 0): the warped error is the constant offset itself
+    for offset, kept in ((0.5 * AUTOMASK_TIE_TOLERANCE, True), (2 * AUTOMASK_TIE_TOLERANCE, False)):
+        loss, mask = min_reprojection(target, np.full((1, 1, 1, 2, 2), offset), sources, rho=0.0)
+        assert mask.all() == kept and (~mask).all() == (not kept)
+        np.testing.assert_allclose(loss, offset if kept else 0.0)
 
 
 def test_automask_keeps_pixels_the_warp_explains():

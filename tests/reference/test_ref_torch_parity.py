@@ -118,22 +118,28 @@ def test_ssim_and_photometric_error_match_monodepth2(seed, height, width):
 @given(seed=seeds)
 def test_automask_matches_monodepth2_selection_without_noise(seed):
     # monodepth2 concatenates (identity errors, reprojection errors) and takes torch.min over them; the pixel
-    # trains when the argmin is a reprojection. Without the tie-breaking noise, torch.min returns the first
-    # minimum, so ties go to identity: the same rule as the reference's strict "<".
+    # trains when the argmin is a reprojection. Away from near-ties that is exactly our rule. At (near-)ties
+    # monodepth2 without its noise masks the pixel (torch.min returns the first minimum, an identity), while
+    # we keep it (AUTOMASK_TIE_TOLERANCE; docs/errata.md).
     rng = np.random.default_rng(seed)
     target, sources, warped = (
         rng.random((1, 3, 4, 5)),
         rng.random((1, 2, 3, 4, 5)),
         rng.random((1, 2, 3, 4, 5)),
     )
-    warped[:, 0, :, :, :2] = sources[:, 0, :, :, :2]  # exact ties in the left columns
+    warped[..., :2] = sources[..., :2]  # exact ties in the left columns
     loss, mask = photometric.min_reprojection(target, warped, sources)
     t = torch.from_numpy(target)
     identity = [monodepth2_reprojection(torch.from_numpy(sources[:, j]), t) for j in range(2)]
     reprojection = [monodepth2_reprojection(torch.from_numpy(warped[:, j]), t) for j in range(2)]
     to_optimise, idxs = torch.min(torch.cat(identity + reprojection, 1), dim=1, keepdim=True)
-    np.testing.assert_allclose(loss, to_optimise.numpy(), atol=1e-12)
-    np.testing.assert_array_equal(mask, (idxs > 1).numpy())
+    best_ident = torch.cat(identity, 1).min(1, keepdim=True).values.numpy()
+    best_reproj = torch.cat(reprojection, 1).min(1, keepdim=True).values.numpy()
+    clear = np.abs(best_reproj - best_ident) > photometric.AUTOMASK_TIE_TOLERANCE
+    np.testing.assert_allclose(loss[clear], to_optimise.numpy()[clear], atol=1e-12)
+    np.testing.assert_array_equal(mask[clear], (idxs > 1).numpy()[clear])
+    tied = np.abs(best_reproj - best_ident) < 1e-12
+    assert tied.any() and mask[tied].all() and not (idxs > 1).numpy()[tied].any()
 
 
 @FEW
