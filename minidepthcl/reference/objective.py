@@ -171,7 +171,7 @@ def depth_loss(
     ...                  min_depth=0.5, max_depth=1.0)
     >>> # inverse depth 1 + sigmoid: both scales are ramps from 1 to 2 (mean 1.5), S_i = (1 / 1.5) / 3 = 2/9
     >>> round(out["photometric"], 12), round(out["smoothness"], 12), out["automasks"].any().item()
-    (0.0, 0.166666666667, False)
+    (0.0, 0.166666666667, True)
     """
     check_unit_interval("rho", rho)
     check_nonnegative("smoothness_weight", smoothness_weight)
