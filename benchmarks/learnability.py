@@ -1,0 +1,323 @@
+"""Is the synthetic CUDE learnable from scratch on a laptop? Train each domain alone, for several seeds.
+
+For every domain: the preset's per-task budget of plain training (the ``nct`` trainer on that one task), test
+abs_rel / a1 after every epoch, next to three baselines on the same test set:
+
+* constant depth (what an untrained network scores under median scaling),
+* the per-pixel median of the training set's GT depth (a pure layout prior: beating it needs image-dependent
+  depth),
+* the GT-pose oracle's photometric floor (min-reprojection error when warping with GT depth and GT pose, next
+  to the identity error of the unwarped sources).
+
+Pose health on the test triplets after every epoch: cosine between predicted and GT translation for t-1 and
+t+1 separately, rotation error (deg), GT/predicted translation ratio, and the predicted depth's median and the
+fraction of pixels at the 0.1 m floor, so a collapsed or sideways-moving pose net is visible at once.
+``--joint`` adds Joint training on all domains with the same total budget.
+
+    python benchmarks/learnability.py --seeds 0 1 2 --joint --out benchmarks/results/learnability
+
+Writes ``learnability.json``, ``learnability.md`` and ``learnability.png`` into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from minidepthcl.cli import ensure_data
+from minidepthcl.config import SEQUENCES, build_config
+from minidepthcl.continual.trainer import Trainer
+from minidepthcl.data.synthetic import load_synthetic_task
+from minidepthcl.data.tasks import TaskData
+from minidepthcl.evaluation.evaluate import predict_depth
+from minidepthcl.io import atomic_write_bytes, atomic_write_json
+from minidepthcl.ops import photometric, warp
+from minidepthcl.reference import metrics as ref_metrics
+
+
+# ------------------------------------------------------------------------------------------------ baselines
+def _scores(gt: np.ndarray, pred: np.ndarray, task: TaskData) -> dict[str, float]:
+    e = ref_metrics.depth_errors(gt, pred, task.eval.min_depth, task.eval.max_depth, crop=task.eval.crop)
+    return {"abs_rel": float(e["abs_rel"].mean()), "a1": float(e["a1"].mean())}
+
+
+def baselines(train: TaskData, test: TaskData) -> dict[str, Any]:
+    """Constant depth, per-pixel training median and the GT-pose photometric floor on ``test``."""
+    gt = test.depth[test.index[:, 0], test.index[:, 1]].double().numpy()  # (N, 1, H, W)
+    const = _scores(gt, np.ones_like(gt), test)
+    d = train.depth.double().numpy()
+    d = np.where(d > 0, d, np.nan).reshape(-1, *d.shape[2:])
+    median = np.nan_to_num(np.nanmedian(d, axis=0), nan=float(np.nanmedian(d)))
+    layout = _scores(gt, np.broadcast_to(median, gt.shape).copy(), test)
+    floor, identity = [], []
+    for start in range(0, len(test), 16):
+        b = test.batch(np.arange(start, min(start + 16, len(test))))
+        frames = b["frames"].double() / 255
+        target, sources = frames[:, 1], frames[:, [0, 2]]
+        depth = b["depth"].double().clamp(min=1e-3)
+        depth = torch.where(b["depth"] > 0, depth, torch.full_like(depth, 1e3))  # sky: far away
+        warped = torch.stack(
+            [
+                warp.view_synthesis(sources[:, k], depth, b["K"].double(), b["gt_T"][:, k].double())
+                for k in range(2)
+            ],
+            1,
+        )
+        loss, _ = photometric.min_reprojection(target, warped, sources)
+        ident = torch.stack([photometric.photometric_error(target, sources[:, k]) for k in range(2)]).amin(0)
+        floor.append(loss.mean((1, 2, 3)))
+        identity.append(ident.mean((1, 2, 3)))
+    return {
+        "constant": const,
+        "per_pixel_median": layout,
+        "oracle_photometric": float(torch.cat(floor).mean()),
+        "identity_photometric": float(torch.cat(identity).mean()),
+    }
+
+
+# ---------------------------------------------------------------------------------------------- pose health
+@torch.no_grad()
+def pose_health(model, test: TaskData, device: str = "cpu") -> dict[str, float]:
+    """Translation cosine per source, rotation error, scale ratio, depth median and floor fraction."""
+    was = model.training
+    model.eval()
+    cos, rot, ratio, med, floor = [[], []], [], [], [], []
+    for start in range(0, len(test), 16):
+        b = test.batch(np.arange(start, min(start + 16, len(test))))
+        frames = b["frames"].to(device).float() / 255
+        T = model.forward_pose(frames[:, 1], frames[:, [0, 2]]).T.double().cpu()
+        gt = b["gt_T"].double()
+        for k in range(2):
+            tp, tg = T[:, k, :3, 3], gt[:, k, :3, 3]
+            moving = tg.norm(dim=1) > 1e-3
+            c = torch.nn.functional.cosine_similarity(tp, tg, dim=1)[moving]
+            cos[k].append(c)
+            ratio.append((tg.norm(dim=1) / tp.norm(dim=1).clamp(min=1e-9))[moving])
+            R = T[:, k, :3, :3].transpose(1, 2) @ gt[:, k, :3, :3]
+            angle = torch.arccos(((R.diagonal(dim1=1, dim2=2).sum(1) - 1) / 2).clamp(-1, 1))
+            rot.append(torch.rad2deg(angle))
+        depth = predict_depth(model, frames[:, 1])
+        med.append(depth.flatten(1).median(1).values.cpu())
+        floor.append((depth < 0.11).float().mean((1, 2, 3)).cpu())
+    model.train(was)
+
+    def mean(xs):
+        x = torch.cat(xs)
+        return float(x.mean()) if len(x) else float("nan")
+
+    return {
+        "cos_t_minus": mean(cos[0]),
+        "cos_t_plus": mean(cos[1]),
+        "rot_err_deg": mean(rot),
+        "gt_over_pred_translation": float(torch.cat(ratio).median())
+        if torch.cat(ratio).numel()
+        else float("nan"),
+        "depth_median": mean(med),
+        "depth_floor_fraction": mean(floor),
+    }
+
+
+# ---------------------------------------------------------------------------------------------------- runs
+def train_one(cfg, train: list[TaskData], test: list[TaskData], out_dir: Path) -> dict[str, Any]:
+    """One run with per-epoch evaluation and pose health; returns its curves."""
+    health: list[dict[str, Any]] = []
+
+    def on_epoch_end(trainer: Trainer, task_idx: int, epoch: int) -> None:
+        health.append({"epoch": epoch, **{t.name: pose_health(trainer.working, t, cfg.device) for t in test}})
+
+    trainer = Trainer(cfg, train, test, out_dir, quiet=True, on_epoch_end=on_epoch_end)
+    t0 = time.perf_counter()
+    raw = trainer.run()
+    seconds = time.perf_counter() - t0
+    steps = sum(raw["timings"]["steps"])
+    curve = [
+        {"epoch": p["epoch"], **{t.name: p["metrics"][j] for j, t in enumerate(test)}}
+        for p in raw["curves"]["working"]
+    ]
+    return {"curve": curve, "health": health, "seconds": seconds, "steps": steps, "losses": raw["losses"]}
+
+
+def summarize(runs: list[dict[str, Any]], domain: str, epochs: list[int]) -> dict[str, Any]:
+    """Median and range over seeds of abs_rel / a1 at the given epochs."""
+    out: dict[str, Any] = {}
+    for e in epochs:
+        vals = np.array(
+            [[p[domain]["abs_rel"], p[domain]["a1"]] for r in runs for p in r["curve"] if p["epoch"] == e]
+        )
+        if len(vals):
+            out[str(e + 1)] = {
+                "abs_rel": [float(np.median(vals[:, 0])), float(vals[:, 0].min()), float(vals[:, 0].max())],
+                "a1": [float(np.median(vals[:, 1])), float(vals[:, 1].min()), float(vals[:, 1].max())],
+            }
+    return out
+
+
+def plot(report: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(report["domains"])
+    fig, axes = plt.subplots(1, len(names), figsize=(4 * len(names), 3.2), squeeze=False)
+    for ax, name in zip(axes[0], names):
+        dom = report["domains"][name]
+        for label, runs, style in (("alone", dom["runs"], "-"), ("joint", report.get("joint_runs", []), ":")):
+            for k, r in enumerate(runs):
+                pts = [(p["epoch"] + 1, p[name]["abs_rel"]) for p in r["curve"] if name in p]
+                if pts:
+                    x, y = zip(*pts)
+                    ax.plot(x, y, style, color=f"C{k}", label=f"{label} seed {r['seed']}")
+        ax.axhline(dom["baselines"]["constant"]["abs_rel"], color="k", ls="--", lw=1, label="constant")
+        ax.axhline(
+            0.6 * dom["baselines"]["constant"]["abs_rel"],
+            color="grey",
+            ls="--",
+            lw=0.8,
+            label="0.6 x constant",
+        )
+        ax.axhline(
+            dom["baselines"]["per_pixel_median"]["abs_rel"],
+            color="r",
+            ls="--",
+            lw=1,
+            label="per-pixel median",
+        )
+        ax.set_title(name)
+        ax.set_xlabel("epoch")
+        ax.set_ylabel("test abs_rel")
+        ax.set_ylim(0, max(0.8, dom["baselines"]["constant"]["abs_rel"] * 1.3))
+    axes[0][0].legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def table(report: dict[str, Any]) -> str:
+    lines = [
+        f"Preset `{report['preset']}`, {report['steps_per_task']} steps per task "
+        f"({report['epochs']} epochs), "
+        f"seeds {report['seeds']}; median [min, max] over seeds; {report['seconds_per_step']:.3f} s/step.",
+        "",
+        "| domain | constant | per-pixel median | 0.6 x constant | oracle / identity photometric "
+        "| abs_rel alone | a1 alone | abs_rel joint | cos t-1 / t+1 | rot err (deg) | depth median (m) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    last = str(report["epochs"])
+    for name, dom in report["domains"].items():
+        b = dom["baselines"]
+        s = dom["summary"].get(last, {})
+        j = report.get("joint_summary", {}).get(name, {}).get(str(report["epochs"]), {})
+        h = [r["health"][-1][name] for r in dom["runs"] if r["health"]]
+
+        def rng(v):
+            return "--" if not v else f"{v[0]:.3f} [{v[1]:.3f}, {v[2]:.3f}]"
+
+        hc = (
+            np.median(
+                [[x["cos_t_minus"], x["cos_t_plus"], x["rot_err_deg"], x["depth_median"]] for x in h], 0
+            )
+            if h
+            else [np.nan] * 4
+        )
+        lines.append(
+            f"| {name} | {b['constant']['abs_rel']:.3f} | {b['per_pixel_median']['abs_rel']:.3f} | "
+            f"{0.6 * b['constant']['abs_rel']:.3f} | "
+            f"{b['oracle_photometric']:.3f} / {b['identity_photometric']:.3f} | "
+            f"{rng(s.get('abs_rel'))} | {rng(s.get('a1'))} | {rng(j.get('abs_rel'))} | "
+            f"{hc[0]:.2f} / {hc[1]:.2f} | "
+            f"{hc[2]:.2f} | {hc[3]:.2f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--preset", default="tiny")
+    p.add_argument("--domains", nargs="+", default=list(SEQUENCES["cude4"]))
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--joint", action="store_true", help="also train Joint on all domains (same total budget)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--out", default="benchmarks/results/learnability")
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    base = build_config(args.preset, "nct", sets=[f"data.tasks={json.dumps(args.domains)}", *args.set])
+    root = ensure_data(base)
+    report: dict[str, Any] = {"preset": args.preset, "seeds": args.seeds, "set": args.set, "domains": {}}
+    secs, steps = 0.0, 0
+    for name in args.domains:
+        train = load_synthetic_task(root, name, "train", 0, base.data.n_train_sequences, with_depth=True)
+        test = load_synthetic_task(root, name, "test", 0, base.data.n_test_sequences)
+        dom = {"baselines": baselines(train, test), "runs": []}
+        print(f"{name}: baselines {json.dumps(dom['baselines'])}", file=sys.stderr)
+        for seed in args.seeds:
+            cfg = build_config(
+                args.preset,
+                "nct",
+                sets=[f'data.tasks=["{name}"]', f"seed={seed}", "eval.per_epoch=true", *args.set],
+            )
+            run = train_one(cfg, [train], [test], out / f"runs/{name}-seed{seed}")
+            run["seed"] = seed
+            dom["runs"].append(run)
+            secs, steps = secs + run["seconds"], steps + run["steps"]
+            last = run["curve"][-1][name]
+            print(
+                f"{name} seed {seed}: abs_rel {last['abs_rel']:.3f} a1 {last['a1']:.3f} "
+                f"({run['seconds']:.0f} s, {run['steps']} steps) health {run['health'][-1][name]}",
+                file=sys.stderr,
+            )
+        report["domains"][name] = dom
+    epochs = base.train.epochs_per_task
+    report["epochs"] = epochs
+    report["steps_per_task"] = steps // max(1, len(args.domains) * len(args.seeds))
+    report["seconds_per_step"] = secs / max(1, steps)
+    for name, dom in report["domains"].items():
+        dom["summary"] = summarize(dom["runs"], name, list(range(epochs)))
+    if args.joint:
+        tasks = [
+            load_synthetic_task(root, n, s, i, getattr(base.data, f"n_{s}_sequences"))
+            for s in ("train", "test")
+            for i, n in enumerate(args.domains)
+        ]
+        train, test = tasks[: len(args.domains)], tasks[len(args.domains) :]
+        report["joint_runs"] = []
+        for seed in args.seeds:
+            cfg = build_config(
+                args.preset,
+                "joint",
+                sets=[
+                    f"data.tasks={json.dumps(args.domains)}",
+                    f"seed={seed}",
+                    "eval.per_epoch=true",
+                    *args.set,
+                ],
+            )
+            run = train_one(cfg, train, test, out / f"runs/joint-seed{seed}")
+            run["seed"] = seed
+            report["joint_runs"].append(run)
+            print(
+                f"joint seed {seed}: "
+                + " ".join(f"{n}={run['curve'][-1][n]['abs_rel']:.3f}" for n in args.domains),
+                file=sys.stderr,
+            )
+        report["joint_summary"] = {
+            n: summarize(report["joint_runs"], n, list(range(epochs))) for n in args.domains
+        }
+    atomic_write_json(out / "learnability.json", report)
+    md = table(report)
+    atomic_write_bytes(out / "learnability.md", md.encode())
+    plot(report, out / "learnability.png")
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,325 @@
+"""The ``minidepthcl`` command: ``train``, ``reproduce``, ``report``, ``render``.
+
+This is the one module that wires everything together (DESIGN.md): it renders the synthetic CUDE with
+``data_synth`` on first use, builds the configuration, runs the trainer and writes the outputs. User errors
+(bad options, config keys, data, checkpoints) are printed as one line on stderr with exit code 2, no
+traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+from minidepthcl.config import (
+    METHODS,
+    PRESETS,
+    SEQUENCES,
+    RunConfig,
+    build_config,
+    default_data_root,
+    parse_real_task,
+)
+from minidepthcl.errors import ConfigError, DataError, MiniDepthCLError
+
+#: Test hook (documented in tests/): stop a ``train`` run after this global step, as if killed.
+STOP_ENV = "MINIDEPTHCL_STOP_AFTER_STEP"
+
+
+# ------------------------------------------------------------------------------------------------------ data
+def data_root(cfg: RunConfig) -> Path:
+    """The dataset root of a configuration: ``data.root`` or a cache folder named after every render setting.
+
+    One folder per (size, seed, counts, frames), so that presets never re-render each other's data.
+    """
+    if cfg.data.root:
+        return Path(cfg.data.root)
+    d = cfg.data
+    name = (
+        f"synth-{cfg.model.image_height}x{cfg.model.image_width}-seed{d.render_seed}-train{d.n_train_sequences}"
+        f"-test{d.n_test_sequences}-frames{d.frames}"
+    )
+    return default_data_root() / name
+
+
+def ensure_data(cfg: RunConfig, quiet: bool = False, render: bool = False) -> Path | None:
+    """The synthetic dataset root of ``cfg`` (None for real data), rendered into the cache dir if needed.
+
+    A user-given ``data.root`` (``--data-root``) is read as it is and must exist, unless ``render`` (the
+    ``render`` subcommand) asks to write it.
+    """
+    if cfg.data.real:
+        return None
+    root = data_root(cfg)
+    if cfg.data.root and not render:
+        if not root.is_dir():
+            raise DataError(
+                f"--data-root: missing data directory {root} (write it with `minidepthcl render "
+                f"--data-root {root}`)"
+            )
+        return root
+    import data_synth  # the only place minidepthcl imports the generator
+
+    t0 = time.perf_counter()
+    data_synth.render_dataset(
+        root,
+        domains=list(dict.fromkeys(cfg.data.tasks)),
+        size=(cfg.model.image_height, cfg.model.image_width),
+        seed=cfg.data.render_seed,
+        n_train=cfg.data.n_train_sequences,
+        n_test=cfg.data.n_test_sequences,
+        frames=cfg.data.frames,
+    )
+    if not quiet and time.perf_counter() - t0 > 1.0:
+        print(f"rendered synthetic data into {root} ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+    return root
+
+
+# ----------------------------------------------------------------------------------------------- arguments
+def _config_from_args(args: argparse.Namespace, method: str | None = None) -> RunConfig:
+    overrides: dict[str, Any] = {}
+    if getattr(args, "config", None):
+        try:
+            overrides = json.loads(Path(args.config).read_text())
+        except FileNotFoundError:
+            raise ConfigError(f"--config: no file {args.config}") from None
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ConfigError(f"--config: cannot read {args.config}: {exc}") from None
+        if not isinstance(overrides, dict):
+            raise ConfigError("--config: expected a JSON object of config sections")
+    sets = list(args.set or [])
+    if args.tasks and any("=" in t for t in args.tasks):
+        sets.append("data.real=" + json.dumps([parse_real_task(t) for t in args.tasks]))
+    elif args.tasks:
+        sets.append("data.tasks=" + json.dumps(args.tasks if len(args.tasks) > 1 else args.tasks[0]))
+    if getattr(args, "buffer", None) is not None:
+        if args.buffer < 0:
+            raise ConfigError(f"--buffer: expected a size >= 0, got {args.buffer}")
+        sets.append(f"method.buffer_size={args.buffer}")
+    if getattr(args, "seed", None) is not None:
+        sets.append(f"seed={args.seed}")
+    if args.device:
+        sets.append(f"device={json.dumps(args.device)}")
+    if getattr(args, "per_epoch", False):
+        sets.append("eval.per_epoch=true")
+    if getattr(args, "data_root", None):
+        sets.append(f"data.root={json.dumps(str(args.data_root))}")
+    if getattr(args, "threads", None):
+        sets.append(f"threads={args.threads}")
+    cfg = build_config(args.preset, method or args.method, overrides, sets)
+    if cfg.device.startswith("cuda"):
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ConfigError(f"--device: {cfg.device} requested but CUDA is not available on this machine")
+    return cfg
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--preset", default="tiny", help=f"size/budget preset: {', '.join(PRESETS)} (default tiny)"
+    )
+    p.add_argument(
+        "--tasks",
+        nargs="+",
+        help=f"a sequence ({', '.join(SEQUENCES)}), a list of synthetic domains, "
+        "or real datasets as DOMAIN=ROOT:TRAIN_SPLIT[:TEST_SPLIT] (docs/real_datasets.md)",
+    )
+    p.add_argument("--device", help="cpu (default) or cuda[:N]")
+    p.add_argument(
+        "--set", action="append", metavar="KEY=VALUE", help="override a config value, e.g. train.lr=2e-4"
+    )
+    p.add_argument("--config", help="JSON file of config sections to override")
+    p.add_argument("--data-root", help="dataset root (default: rendered into the cache dir on first use)")
+    p.add_argument("--threads", type=int, help="torch threads per run")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="minidepthcl",
+        description="Continual unsupervised monocular depth: the CUDE benchmark and MonoDepthCL.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("train", help="train one method over a task sequence and evaluate after every task")
+    _add_common(p)
+    p.add_argument("--method", default="monodepthcl", help=f"{', '.join(METHODS)} (default monodepthcl)")
+    p.add_argument("--buffer", type=int, help="replay buffer size (samples)")
+    p.add_argument("--seed", type=int, help="seed of every random stream (default 0)")
+    p.add_argument("--out", required=True, help="run directory (results.json, table.md, figures, checkpoint)")
+    p.add_argument("--resume", action="store_true", help="continue the interrupted run in --out")
+    p.add_argument("--per-epoch", action="store_true", help="evaluate after every epoch (curves.png)")
+
+    p = sub.add_parser("reproduce", help="Joint, NCT, ER/ContextDepth and MonoDepthCL: the paper's Table 2")
+    _add_common(p)
+    p.add_argument("--buffers", type=int, nargs="+", default=[200], help="buffer sizes (default 200)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds (default 0)")
+    p.add_argument(
+        "--methods",
+        nargs="+",
+        default=["joint", "nct", "er", "monodepthcl"],
+        help="methods to run (default joint nct er monodepthcl; er also gives ContextDepth)",
+    )
+    p.add_argument("--out", default="runs/reproduce", help="output directory (default runs/reproduce)")
+    p.add_argument("--jobs", type=int, default=1, help="runs trained in parallel processes (default 1)")
+    p.add_argument("--per-epoch", action="store_true", help="evaluate after every epoch (curves)")
+
+    p = sub.add_parser("report", help="rebuild tables and figures from saved results")
+    p.add_argument("runs", nargs="+", help="run directories or results.json files")
+    p.add_argument(
+        "--out", help="where to write the comparison of several runs (default: the first's parent)"
+    )
+
+    p = sub.add_parser("render", help="render (or check the cache of) the synthetic tasks of a preset")
+    _add_common(p)
+    p.add_argument("--method", default="nct", help=argparse.SUPPRESS)
+    return parser
+
+
+# ------------------------------------------------------------------------------------------------ commands
+def cmd_train(args: argparse.Namespace) -> int:
+    from minidepthcl.experiment import check_run_dir, load_tasks, train_run
+
+    cfg = _config_from_args(args)
+    out = Path(args.out)
+    check_run_dir(out, args.resume)  # before rendering or loading anything
+    root = ensure_data(cfg, args.quiet)
+    train, test = load_tasks(cfg, root)
+    stop = os.environ.get(STOP_ENV)
+    results = train_run(
+        cfg,
+        out,
+        train,
+        test,
+        resume=args.resume,
+        quiet=args.quiet,
+        stop_after_step=int(stop) if stop else None,
+        log=_printer(args.quiet),
+    )
+    s = results["models"][results["report_model"]]["summary"]
+    print(
+        f"{results['method']}: mu_final abs_rel {s['abs_rel']['final']:.3f}, a1 {s['a1']['final']:.3f}"
+        f" -> {out}"
+    )
+    return 0
+
+
+def _printer(quiet: bool):
+    return (lambda line: None) if quiet else (lambda line: print(line, file=sys.stderr))
+
+
+def _run_one(job: dict[str, Any]) -> str:
+    """Worker of ``reproduce`` (top level so that process pools can pickle it)."""
+    from minidepthcl.experiment import load_tasks, train_run
+
+    cfg: RunConfig = job["cfg"]
+    out = Path(job["out"])
+    train, test = load_tasks(cfg, job["root"])
+    resume = (out / "checkpoint.pt").exists()
+    train_run(cfg, out, train, test, resume=resume, quiet=job["quiet"], log=_printer(job["quiet"]))
+    return str(out)
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from minidepthcl.experiment import read_results, write_comparison
+
+    if args.jobs < 1:
+        raise ConfigError(f"--jobs: expected an integer >= 1, got {args.jobs}")
+    for b in args.buffers:
+        if b < 1:
+            raise ConfigError(f"--buffers: expected sizes >= 1, got {b}")
+    out = Path(args.out)
+    jobs, dirs = [], []
+    root = None
+    for seed in args.seeds:
+        for method in args.methods:
+            if method not in METHODS:
+                raise ConfigError(
+                    f"--methods: unknown method {method!r}; valid methods: {', '.join(METHODS)}"
+                )
+            buffers = args.buffers if METHODS[method].replay else [None]
+            for b in buffers:
+                args.buffer, args.seed = b, seed
+                cfg = _config_from_args(args, method)
+                if args.jobs > 1 and not cfg.threads:
+                    cfg.threads = max(1, (os.cpu_count() or 1) // args.jobs)
+                root = root or ensure_data(cfg, args.quiet)
+                name = f"{method}-seed{seed}" if b is None else f"{method}-buffer{b}-seed{seed}"
+                dirs.append(out / name)
+                if (out / name / "results.json").exists():
+                    continue  # finished earlier: reproduce is resumable run by run
+                jobs.append(
+                    {"cfg": cfg, "out": str(out / name), "root": root, "quiet": args.quiet or args.jobs > 1}
+                )
+    t0 = time.perf_counter()
+    if args.jobs > 1 and len(jobs) > 1:
+        with ProcessPoolExecutor(max_workers=args.jobs, mp_context=get_context("spawn")) as pool:
+            for done in pool.map(_run_one, jobs):
+                print(f"finished {done}", file=sys.stderr)
+    else:
+        for job in jobs:
+            print(f"running {job['out']}", file=sys.stderr)
+            _run_one(job)
+    runs = [read_results(d) for d in dirs]
+    md = write_comparison(runs, out)
+    print(md)
+    print(
+        f"{len(jobs)} runs trained in {time.perf_counter() - t0:.0f} s; tables in {out}/comparison.md",
+        file=sys.stderr,
+    )
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from minidepthcl.experiment import read_results, write_comparison, write_outputs
+
+    runs = []
+    for path in args.runs:
+        res = read_results(path)
+        run_dir = Path(path) if Path(path).is_dir() else Path(path).parent
+        write_outputs(res, run_dir)
+        runs.append(res)
+    if len(runs) > 1:
+        out = Path(args.out) if args.out else Path(args.runs[0]).resolve().parent
+        print(write_comparison(runs, out))
+    else:
+        from minidepthcl.report.tables import run_table
+
+        print(run_table(runs[0]))
+    return 0
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    cfg = _config_from_args(args)
+    root = ensure_data(cfg, args.quiet, render=True)
+    print(root)
+    return 0
+
+
+COMMANDS = {"train": cmd_train, "reproduce": cmd_reproduce, "report": cmd_report, "render": cmd_render}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``minidepthcl`` and ``python -m minidepthcl``."""
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except (MiniDepthCLError, ValueError, TypeError, FileNotFoundError, PermissionError) as exc:
+        print(f"minidepthcl {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"minidepthcl {args.command}: interrupted (resume with --resume)", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,138 @@
+"""One training step's losses: ``L_total = L_depth(X_B u X_M) + beta L_STC(X_M)`` (eq. total_general_loss).
+
+This is the whole method in one function; the trainer only decides which rows exist (stream and memory), when
+STC is on (warm-up) and what happens after the backward pass (optimiser, EMA, reservoir).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from minidepthcl.data.augment import color_jitter, flip_batch
+from minidepthcl.models import DepthPoseModel
+from minidepthcl.ops import objective
+
+
+@dataclass(frozen=True)
+class LossSettings:
+    """The loss hyper-parameters of a run (``TrainConfig`` and ``MethodConfig`` fields)."""
+
+    rho: float = 0.85
+    smoothness_weight: float = 1e-3
+    min_depth: float = 0.1
+    max_depth: float = 100.0
+    padding: str = "zeros"
+    automask: bool = True
+    beta: float = 0.0
+    stc_crop: bool = True
+
+
+@dataclass
+class StepInputs:
+    """A batch ready for the networks and the losses.
+
+    Attributes:
+        net_frames: ``(N, 3, 3, H, W)`` float, colour-jittered: what the networks see.
+        loss_frames: ``(N, 3, 3, H, W)`` float, un-jittered: what the losses compare.
+        K: ``(N, 3, 3)`` intrinsics (flipped with the frames).
+        n_memory: the last ``n_memory`` rows are the memory batch X_M.
+    """
+
+    net_frames: torch.Tensor
+    loss_frames: torch.Tensor
+    K: torch.Tensor
+    n_memory: int
+
+
+def prepare_inputs(
+    stream: dict[str, torch.Tensor],
+    memory: dict[str, torch.Tensor] | None,
+    rng: np.random.Generator,
+    jitter: bool,
+    flip: bool,
+    device: torch.device | str = "cpu",
+) -> StepInputs:
+    """Concatenate X_B and X_M, move to ``device``, augment (flip all frames, jitter the network inputs)."""
+    parts = [stream] if memory is None else [stream, memory]
+    frames = torch.cat([p["frames"] for p in parts]).to(device, non_blocking=True)
+    K = torch.cat([p["K"] for p in parts]).to(device, non_blocking=True).float()
+    frames = frames.float().div_(255.0)
+    n = frames.shape[0]
+    # Draw flips and jitter factors unconditionally so the random stream does not depend on the switches.
+    flips = rng.random(n) < 0.5
+    if flip:
+        frames, K = flip_batch(frames, K, flips)
+    net_frames = color_jitter(frames, rng) if jitter else frames
+    return StepInputs(net_frames, frames, K, 0 if memory is None else int(memory["frames"].shape[0]))
+
+
+def _predict(model: DepthPoseModel, frames: torch.Tensor, K: torch.Tensor):
+    """Depth for the target (frame index 1) and ``T_{s<-t}`` for the sources (0, 2); learned K if enabled."""
+    target, sources = frames[:, 1], frames[:, [0, 2]]
+    disps = model.forward_depth(target)
+    pose = model.forward_pose(target, sources)
+    return disps, pose.T, (K if pose.K is None else pose.K)
+
+
+def compute_losses(
+    working: DepthPoseModel,
+    context: DepthPoseModel | None,
+    inputs: StepInputs,
+    settings: LossSettings,
+    use_stc: bool,
+    rng: np.random.Generator | None,
+) -> dict[str, torch.Tensor]:
+    """Forward the working model (and the context model on X_M when STC is on) and build the losses.
+
+    Args:
+        working: the working model WM (train mode, gradients on).
+        context: the context model CM (eval mode); only used when ``use_stc``.
+        inputs: the prepared batch.
+        settings: loss hyper-parameters.
+        use_stc: apply ``beta L_STC(X_M)`` this step (after warm-up, with a memory batch, beta > 0).
+        rng: generator of Algorithm 1's crop windows.
+
+    Returns:
+        dict with ``total`` (to backpropagate), ``depth`` (L_depth = L_Task), ``stc``, ``photometric``,
+        ``smoothness`` (scalars).
+    """
+    frames, loss_frames = inputs.net_frames, inputs.loss_frames
+    disps, T, K = _predict(working, frames, inputs.K)
+    out = objective.depth_loss(
+        loss_frames[:, 1],
+        loss_frames[:, [0, 2]],
+        disps,
+        K,
+        T,
+        rho=settings.rho,
+        smoothness_weight=settings.smoothness_weight,
+        min_depth=settings.min_depth,
+        max_depth=settings.max_depth,
+        padding=settings.padding,
+        automask=settings.automask,
+    )
+    task = out["loss"]
+    stc = torch.zeros((), device=task.device, dtype=task.dtype)
+    m = inputs.n_memory
+    if use_stc and m > 0 and context is not None and settings.beta > 0:
+        H, W = loss_frames.shape[-2:]
+        with torch.no_grad():
+            cm_disps, cm_T, cm_K = _predict(context, frames[-m:], inputs.K[-m:])
+            _, cm_depths = objective.upsampled_depths(cm_disps, H, W, settings.min_depth, settings.max_depth)
+            synth_context = objective.synthesize_targets(
+                loss_frames[-m:, [0, 2]], cm_depths, cm_K, cm_T, padding=settings.padding
+            )  # (n_scales, M, S, 3, H, W)
+        synth_working = out["warped"][:, -m:]  # the working model's targets for the memory rows, reused
+        maps = objective.stc_map(synth_context, synth_working, settings.rho)  # (n_scales, M, S, 1, H, W)
+        stc = objective.stc_loss(maps.permute(2, 0, 1, 3, 4, 5), rng, crop=settings.stc_crop)
+    total = objective.total_loss(task, stc, settings.beta) if use_stc else task
+    return {
+        "total": total,
+        "depth": task.detach(),
+        "stc": stc.detach(),
+        "photometric": torch.as_tensor(out["photometric"]).detach(),
+        "smoothness": torch.as_tensor(out["smoothness"]).detach(),
+    }

@@ -1,0 +1,356 @@
+"""The one training loop. NCT, Joint, ER / ContextDepth and MonoDepthCL are configurations of it.
+
+Per step (DESIGN.md, "The CL method, exactly"):
+
+1. stream batch X_B (``batch_size``) and, once the memory is non-empty, memory batch X_M drawn uniformly
+   without replacement (``memory_batch_size``);
+2. ``L_total = L_depth(X_B u X_M) + beta L_STC(X_M)`` (STC only after the first task when warm-up is on);
+3. Adam step on the working model WM;
+4. with probability nu, EMA update of the context model CM with ``a_n = min(1 - 1/(n+1), alpha)``, n the
+   global step;
+5. every sample of X_B is offered to the reservoir.
+
+Randomness is counter-based: every random stream of a step is ``default_rng([seed, stream, step])``, and the
+data order of an epoch is ``default_rng([seed, DATA_ORDER, task, epoch])``. A checkpoint therefore only needs
+counters, models, optimiser and buffer, and a resumed run replays exactly the numbers of an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from minidepthcl.config import RunConfig, to_dict
+from minidepthcl.continual.buffer import ReservoirBuffer
+from minidepthcl.continual.step import LossSettings, compute_losses, prepare_inputs
+from minidepthcl.data.tasks import ConcatTask, TaskSource
+from minidepthcl.errors import CheckpointError
+from minidepthcl.evaluation.evaluate import evaluate_tasks
+from minidepthcl.io import atomic_torch_save, load_checkpoint
+from minidepthcl.models import DepthPoseModel
+from minidepthcl.ops.memory import ema_step_
+
+# Random stream ids (the second word of every seed sequence).
+DATA_ORDER, AUGMENT, MEMORY_DRAW, RESERVOIR, EMA, CROP = range(6)
+CHECKPOINT = "checkpoint.pt"
+
+
+class Interrupted(RuntimeError):
+    """Raised by the ``stop_after_step`` test hook, as if the process had been killed after that step."""
+
+
+@dataclass
+class Progress:
+    task: int = 0  # index in the training stream (Joint: a single task)
+    epoch: int = 0
+    step_in_epoch: int = 0
+    global_step: int = 0
+
+
+def step_rng(seed: int, stream: int, *counters: int) -> np.random.Generator:
+    """The generator of one random stream at one point of the run (counter-based seeding)."""
+    return np.random.default_rng([seed, stream, *counters])
+
+
+class Trainer:
+    """Trains a working model (and its context model) over a sequence of tasks and fills the matrices A.
+
+    Args:
+        cfg: the run configuration.
+        train_tasks: training split of every task, in sequence order.
+        test_tasks: test split of every task (evaluated after each task: rows of A).
+        out_dir: where ``checkpoint.pt`` is written.
+        quiet: no progress bars.
+        stop_after_step: test hook, raise :class:`Interrupted` after this global step (no checkpoint).
+        log: called with one line of text per task / evaluation.
+        on_epoch_end: called as ``f(trainer, task_idx, epoch)`` after every epoch (benchmarks, diagnostics).
+    """
+
+    def __init__(
+        self,
+        cfg: RunConfig,
+        train_tasks: list[TaskSource],
+        test_tasks: list[TaskSource],
+        out_dir: str | Path,
+        quiet: bool = False,
+        stop_after_step: int | None = None,
+        log: Callable[[str], None] | None = None,
+        on_epoch_end: Callable[[Trainer, int, int], None] | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.on_epoch_end = on_epoch_end
+        self.out_dir = Path(out_dir)
+        self.quiet = quiet
+        self.stop_after_step = stop_after_step
+        self.log = log or (lambda line: None)
+        self.device = torch.device(cfg.device)
+        self.test_tasks = test_tasks
+        self.stream = [ConcatTask(train_tasks)] if cfg.method.joint else list(train_tasks)
+        m, t = cfg.method, cfg.train
+        self.loss_settings = LossSettings(
+            rho=t.rho,
+            smoothness_weight=t.smoothness_weight,
+            min_depth=t.min_depth,
+            max_depth=t.max_depth,
+            padding=t.padding,
+            automask=t.automask,
+            beta=m.beta,
+            stc_crop=m.stc_crop,
+        )
+        torch.manual_seed(cfg.seed)
+        self.working = DepthPoseModel.from_config(cfg.model).to(self.device)
+        self.context: DepthPoseModel | None = None
+        if m.context_model:
+            self.context = copy.deepcopy(self.working).eval()
+            self.context.requires_grad_(False)
+        H, W = self.stream[0].image_size
+        self.buffer = ReservoirBuffer(m.buffer_size, (3, 3, H, W)) if m.replay else None
+        self.progress = Progress()
+        self.optimizer = self._new_optimizer()
+        n_rows = len(self.stream)
+        self.results: dict[str, Any] = {
+            "matrices": {
+                name: [[None] * len(test_tasks) for _ in range(n_rows)] for name in cfg.method.evaluate
+            },
+            "curves": {name: [] for name in cfg.method.evaluate},
+            "losses": [],
+            "timings": {"train_s": [0.0] * n_rows, "eval_s": [0.0] * n_rows, "steps": [0] * n_rows},
+        }
+        self._loss_sums: dict[str, float] = {}
+
+    # ----------------------------------------------------------------------------------------------- budget
+    def steps_per_epoch(self, task: TaskSource) -> int:
+        if self.cfg.train.steps_per_epoch > 0:
+            return self.cfg.train.steps_per_epoch
+        return max(1, len(task) // self.cfg.train.batch_size)
+
+    def epochs(self) -> int:
+        return self.cfg.train.epochs_per_task
+
+    def ema_alpha(self, task: TaskSource) -> float:
+        """alpha, or the alpha whose EMA time constant ``1 / ((1 - alpha) nu)`` is ``ema_horizon`` tasks.
+
+        The paper's alpha = 0.999, nu = 0.05 give a 20,000-step time constant on 30,000-step tasks (12,000
+        samples / batch 8 x 20 epochs): 0.67 of a task. Smaller presets keep that ratio, not the raw alpha.
+        """
+        m = self.cfg.method
+        if m.ema_horizon <= 0:
+            return m.alpha
+        steps = self.epochs() * self.steps_per_epoch(task)
+        return float(min(max(1.0 - 1.0 / (m.nu * m.ema_horizon * steps), 0.0), 1.0))
+
+    def _new_optimizer(self) -> torch.optim.Optimizer:
+        t = self.cfg.train
+        return torch.optim.Adam(self.working.parameters(), lr=t.lr, weight_decay=t.weight_decay)
+
+    def learning_rate(self, epoch: int, step_in_task: int) -> float:
+        """lr at a point of a task: reset at the task start, linear warm-up, x lr_decay after lr_decay_at."""
+        t = self.cfg.train
+        lr = t.lr * (t.lr_decay if epoch >= math.floor(t.lr_decay_at * self.epochs()) else 1.0)
+        if t.warmup_steps > 0 and step_in_task < t.warmup_steps:
+            lr *= (step_in_task + 1) / t.warmup_steps
+        return lr
+
+    # ------------------------------------------------------------------------------------------------ loop
+    def run(self) -> dict[str, Any]:
+        """Train the remaining tasks (all of them, or the rest after :meth:`resume`); return the results."""
+        while self.progress.task < len(self.stream):
+            task_idx = self.progress.task
+            t0 = time.perf_counter()
+            self._train_task(task_idx)
+            self.results["timings"]["train_s"][task_idx] += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            row = self.evaluate()
+            for name, values in row.items():
+                self.results["matrices"][name][task_idx] = values
+            if self.cfg.eval.per_epoch:
+                self._record_curve(task_idx, self.epochs() - 1, row)
+            self.results["timings"]["eval_s"][task_idx] += time.perf_counter() - t0
+            self._log_row(task_idx, row)
+            self.progress = Progress(task=task_idx + 1, global_step=self.progress.global_step)
+            self.optimizer = self._new_optimizer()  # the next task starts afresh (lr reset, new Adam moments)
+            self.save_checkpoint()
+        return self.results
+
+    def _train_task(self, task_idx: int) -> None:
+        task = self.stream[task_idx]
+        p = self.progress
+        steps = self.steps_per_epoch(task)
+        alpha = self.ema_alpha(task)
+        use_stc = self.cfg.method.beta > 0 and (task_idx > 0 or not self.cfg.method.stc_warmup)
+        total = self.epochs() * steps
+        bar = tqdm(
+            total=total,
+            initial=p.epoch * steps + p.step_in_epoch,
+            disable=self.quiet,
+            leave=False,
+            desc=f"task {task_idx + 1}/{len(self.stream)} {task.name}",
+            dynamic_ncols=True,
+        )
+        try:
+            while p.epoch < self.epochs():
+                order = self._epoch_order(task, task_idx, p.epoch, steps)
+                while p.step_in_epoch < steps:
+                    b = self.cfg.train.batch_size
+                    batch = task.batch(order[p.step_in_epoch * b : (p.step_in_epoch + 1) * b])
+                    losses = self.train_step(
+                        batch, self.learning_rate(p.epoch, p.epoch * steps + p.step_in_epoch), use_stc, alpha
+                    )
+                    p.step_in_epoch += 1
+                    p.global_step += 1
+                    self.results["timings"]["steps"][task_idx] += 1
+                    self._accumulate(losses)
+                    bar.update(1)
+                    bar.set_postfix(epoch=p.epoch + 1, loss=f"{losses['total']:.4f}", refresh=False)
+                    if self.stop_after_step is not None and p.global_step >= self.stop_after_step:
+                        raise Interrupted(f"stopped after step {p.global_step} (test hook)")
+                    if p.global_step % self.cfg.checkpoint_every == 0:
+                        self.save_checkpoint()
+                self._end_epoch(task_idx)
+        finally:
+            bar.close()
+
+    def _epoch_order(self, task: TaskSource, task_idx: int, epoch: int, steps: int) -> np.ndarray:
+        """Sample indices of an epoch: concatenated permutations, enough for ``steps`` full batches."""
+        rng = step_rng(self.cfg.seed, DATA_ORDER, task_idx, epoch)
+        need = steps * self.cfg.train.batch_size
+        chunks = [rng.permutation(len(task)) for _ in range(math.ceil(need / len(task)))]
+        return np.concatenate(chunks)[:need]
+
+    def train_step(
+        self, batch: dict[str, torch.Tensor], lr: float, use_stc: bool, alpha: float
+    ) -> dict[str, float]:
+        """One optimiser step of the working model, then EMA and reservoir updates."""
+        cfg, n = self.cfg, self.progress.global_step
+        memory = None
+        if self.buffer is not None:
+            memory = self.buffer.sample(cfg.train.memory_batch_size, step_rng(cfg.seed, MEMORY_DRAW, n))
+        inputs = prepare_inputs(
+            batch, memory, step_rng(cfg.seed, AUGMENT, n), cfg.data.jitter, cfg.data.flip, self.device
+        )
+        self.working.train()
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+        losses = compute_losses(
+            self.working, self.context, inputs, self.loss_settings, use_stc, step_rng(cfg.seed, CROP, n)
+        )
+        self.optimizer.zero_grad(set_to_none=True)
+        losses["total"].backward()
+        if cfg.train.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(self.working.parameters(), cfg.train.grad_clip)
+        self.optimizer.step()
+        if self.context is not None:
+            ema_step_(
+                self.context, self.working, n, step_rng(cfg.seed, EMA, n), alpha=alpha, nu=cfg.method.nu
+            )
+        if self.buffer is not None:
+            self.buffer.add(batch, step_rng(cfg.seed, RESERVOIR, n))
+        out = {k: float(v.detach()) for k, v in losses.items()}
+        if not math.isfinite(out["total"]):
+            raise FloatingPointError(f"training diverged: loss is {out['total']} at step {n}")
+        return out
+
+    def _accumulate(self, losses: dict[str, float]) -> None:
+        for k, v in losses.items():
+            self._loss_sums[k] = self._loss_sums.get(k, 0.0) + v
+        self._loss_sums["n"] = self._loss_sums.get("n", 0.0) + 1
+
+    def _end_epoch(self, task_idx: int) -> None:
+        p = self.progress
+        n = self._loss_sums.pop("n", 0.0)
+        means = {k: v / n for k, v in self._loss_sums.items()} if n else {}
+        self._loss_sums = {}
+        self.results["losses"].append({"task": task_idx, "epoch": p.epoch, "steps": int(n), **means})
+        if self.cfg.eval.per_epoch and p.epoch + 1 < self.epochs():  # the last epoch is the task-end row
+            self._record_curve(task_idx, p.epoch, self.evaluate())
+        if self.on_epoch_end is not None:
+            self.on_epoch_end(self, task_idx, p.epoch)
+        p.epoch += 1
+        p.step_in_epoch = 0
+
+    # ------------------------------------------------------------------------------------------ evaluation
+    def models(self) -> dict[str, DepthPoseModel]:
+        out = {"working": self.working}
+        if self.context is not None:
+            out["context"] = self.context
+        return {name: out[name] for name in self.cfg.method.evaluate}
+
+    def evaluate(self) -> dict[str, list[dict[str, float]]]:
+        """One row of A per evaluated model: the metrics on every task's test set."""
+        t = self.cfg.train
+        row = {
+            name: evaluate_tasks(
+                model, self.test_tasks, self.device, self.cfg.eval.batch_size, t.min_depth, t.max_depth
+            )
+            for name, model in self.models().items()
+        }
+        return row
+
+    def _record_curve(self, task_idx: int, epoch: int, row: dict[str, list[dict[str, float]]]) -> None:
+        for name, values in row.items():
+            self.results["curves"][name].append({"task": task_idx, "epoch": epoch, "metrics": values})
+
+    def _log_row(self, task_idx: int, row: dict[str, list[dict[str, float]]]) -> None:
+        for name, values in row.items():
+            cells = " ".join(f"{t.name}={v['abs_rel']:.3f}" for t, v in zip(self.test_tasks, values))
+            self.log(
+                f"after task {task_idx + 1} ({self.stream[task_idx].name}), {name} model abs_rel: {cells}"
+            )
+
+    # ------------------------------------------------------------------------------------------ checkpoint
+    def save_checkpoint(self) -> None:
+        p = self.progress
+        state = {
+            "format": "minidepthcl-checkpoint",
+            "config": to_dict(self.cfg),
+            "progress": {
+                "task": p.task,
+                "epoch": p.epoch,
+                "step_in_epoch": p.step_in_epoch,
+                "global_step": p.global_step,
+            },
+            "working": self.working.state_dict(),
+            "context": None if self.context is None else self.context.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "buffer": None if self.buffer is None else self.buffer.state_dict(),
+            "results": self.results,
+            "loss_sums": self._loss_sums,
+            "torch_rng": torch.get_rng_state(),
+        }
+        atomic_torch_save(state, self.out_dir / CHECKPOINT)
+
+    def resume(self, path: str | Path | None = None) -> None:
+        """Restore everything from a checkpoint written by this configuration."""
+        state = load_checkpoint(path or self.out_dir / CHECKPOINT)
+        if _comparable(state["config"]) != _comparable(to_dict(self.cfg)):
+            raise CheckpointError(
+                "checkpoint: it was written by a different configuration; resume with the same command "
+                "(preset, method, --set options) or start a new --out directory"
+            )
+        try:
+            self.working.load_state_dict(state["working"])
+            if self.context is not None:
+                self.context.load_state_dict(state["context"])
+            self.optimizer.load_state_dict(state["optimizer"])
+            if self.buffer is not None:
+                self.buffer.load_state_dict(state["buffer"])
+        except (RuntimeError, KeyError, ValueError, TypeError) as exc:
+            raise CheckpointError(f"checkpoint: does not match this run's models or buffer ({exc})") from None
+        self.progress = Progress(**state["progress"])
+        self.results = state["results"]
+        self._loss_sums = state["loss_sums"]
+        torch.set_rng_state(state["torch_rng"])
+
+
+def _comparable(config: dict[str, Any]) -> dict[str, Any]:
+    """The parts of a config that must match for a resume (the device may change)."""
+    return {k: v for k, v in config.items() if k not in ("device", "threads")}

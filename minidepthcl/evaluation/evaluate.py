@@ -1,0 +1,71 @@
+"""The CUDE depth evaluation: per-image median scaling, the task's GT range, mean over the test set."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from minidepthcl.data.tasks import TaskSource
+from minidepthcl.models import DepthPoseModel
+from minidepthcl.ops import camera, metrics
+
+
+@torch.no_grad()
+def predict_depth(
+    model: DepthPoseModel, images: torch.Tensor, min_depth: float = 0.1, max_depth: float = 100.0
+) -> torch.Tensor:
+    """Depth ``(B, 1, H, W)`` of the finest decoder scale for images ``(B, 3, H, W)`` in [0, 1]."""
+    disp = model.forward_depth(images)[0]
+    if disp.shape[-2:] != images.shape[-2:]:
+        disp = F.interpolate(disp, size=images.shape[-2:], mode="bilinear", align_corners=False)
+    return camera.disp_to_depth(disp, min_depth, max_depth)[1]
+
+
+@torch.no_grad()
+def evaluate_task(
+    model: DepthPoseModel,
+    task: TaskSource,
+    device: torch.device | str = "cpu",
+    batch_size: int = 16,
+    min_depth: float = 0.1,
+    max_depth: float = 100.0,
+) -> dict[str, float]:
+    """Mean of the 7 depth metrics over a test set (the model is put in eval mode, then restored).
+
+    Predictions are resized to the GT resolution if they differ, median-scaled per image and clamped to the
+    task's range ``task.eval`` (DESIGN.md, "The CUDE protocol and metrics").
+    """
+    was_training = model.training
+    model.eval()
+    per_image: dict[str, list[np.ndarray]] = {name: [] for name in metrics.METRIC_NAMES}
+    try:
+        for start in range(0, len(task), batch_size):
+            batch = task.batch(np.arange(start, min(start + batch_size, len(task))))
+            if "depth" not in batch:
+                raise ValueError(f"task: {task.name} has no ground-truth depth (a test split is needed)")
+            images = batch["frames"][:, 1].to(device).float().div_(255.0)
+            pred = predict_depth(model, images, min_depth, max_depth)
+            gt = batch["depth"].to(device)
+            if pred.shape[-2:] != gt.shape[-2:]:
+                pred = F.interpolate(pred, size=gt.shape[-2:], mode="bilinear", align_corners=False)
+            errors = metrics.depth_errors(
+                gt.double(), pred.double(), task.eval.min_depth, task.eval.max_depth, crop=task.eval.crop
+            )
+            for name in metrics.METRIC_NAMES:
+                per_image[name].append(errors[name].cpu().numpy())
+    finally:
+        model.train(was_training)
+    return {name: float(np.concatenate(v).mean()) for name, v in per_image.items()}
+
+
+def evaluate_tasks(
+    model: DepthPoseModel,
+    tasks: list[TaskSource],
+    device: torch.device | str = "cpu",
+    batch_size: int = 16,
+    min_depth: float = 0.1,
+    max_depth: float = 100.0,
+) -> list[dict[str, float]]:
+    """:func:`evaluate_task` on every test set: one row of the task-wise matrices A."""
+    return [evaluate_task(model, t, device, batch_size, min_depth, max_depth) for t in tasks]

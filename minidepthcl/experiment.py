@@ -1,0 +1,145 @@
+"""A run from configuration to files: load the tasks, train (or resume), write results, table and figures.
+
+``minidepthcl train`` is :func:`train_run`; ``minidepthcl reproduce`` is several of them and
+:func:`write_comparison` (the Table-2-style comparison); ``minidepthcl report`` is :func:`write_outputs` /
+:func:`write_comparison` on saved results. Rendering the synthetic data is the CLI's job (it is the only
+module that imports ``data_synth``).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from minidepthcl.config import RunConfig, to_dict
+from minidepthcl.continual.trainer import CHECKPOINT, Trainer
+from minidepthcl.data.synthetic import load_synthetic_task
+from minidepthcl.data.tasks import TaskSource
+from minidepthcl.errors import CheckpointError, DataError
+from minidepthcl.io import atomic_write_bytes, atomic_write_json
+from minidepthcl.report import figures, tables
+from minidepthcl.report.summary import RESULTS_FORMAT, build_results
+
+RESULTS = "results.json"
+
+
+def load_tasks(cfg: RunConfig, root: str | Path | None) -> tuple[list[TaskSource], list[TaskSource]]:
+    """Train and test splits of every task: ``data.real`` entries, else the synthetic dataset at ``root``."""
+    train, test = [], []
+    size = (cfg.model.image_height, cfg.model.image_width)
+    for i, name in enumerate(cfg.data.tasks):
+        if cfg.data.real:
+            from minidepthcl.data.real import load_real_task
+
+            e = cfg.data.real[i]
+            options = dict(e.get("options", {}))
+            train.append(
+                load_real_task(e["domain"], e["root"], e["train_split"], "train", i, size, **options)
+            )
+            test.append(load_real_task(e["domain"], e["root"], e["test_split"], "test", i, size, **options))
+            continue
+        if root is None:
+            raise DataError("data: no dataset root (render the synthetic tasks or pass --data-root)")
+        train.append(load_synthetic_task(root, name, "train", i, max_sequences=cfg.data.n_train_sequences))
+        test.append(load_synthetic_task(root, name, "test", i, max_sequences=cfg.data.n_test_sequences))
+    H, W = train[0].image_size
+    if (H, W) != (cfg.model.image_height, cfg.model.image_width):
+        raise DataError(
+            f"data: images in {root} are {H}x{W} but the model expects "
+            f"{cfg.model.image_height}x{cfg.model.image_width}"
+        )
+    return train, test
+
+
+def check_run_dir(out_dir: str | Path, resume: bool) -> None:
+    """Refuse to overwrite a run (without ``resume``) or to resume where there is no checkpoint."""
+    out_dir = Path(out_dir)
+    if not resume and ((out_dir / CHECKPOINT).exists() or (out_dir / RESULTS).exists()):
+        raise CheckpointError(
+            f"--out: {out_dir} already holds a run; pass --resume to continue it or choose another directory"
+        )
+    if resume and not (out_dir / CHECKPOINT).exists():
+        raise CheckpointError(f"--resume: no checkpoint in {out_dir}")
+
+
+def train_run(
+    cfg: RunConfig,
+    out_dir: str | Path,
+    train_tasks: list[TaskSource],
+    test_tasks: list[TaskSource],
+    resume: bool = False,
+    quiet: bool = False,
+    stop_after_step: int | None = None,
+    log: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Train one configuration and write ``results.json``, ``table.md`` and the figures into ``out_dir``.
+
+    With ``resume`` the run continues from ``out_dir/checkpoint.pt``; without it, an ``out_dir`` that already
+    holds a run is refused (nothing is overwritten).
+    """
+    out_dir = Path(out_dir)
+    check_run_dir(out_dir, resume)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if cfg.threads > 0:
+        torch.set_num_threads(cfg.threads)
+    trainer = Trainer(
+        cfg, train_tasks, test_tasks, out_dir, quiet=quiet, stop_after_step=stop_after_step, log=log
+    )
+    if resume:
+        trainer.resume()
+    t0 = time.perf_counter()
+    raw = trainer.run()
+    raw["timings"]["wall_s_last_session"] = time.perf_counter() - t0
+    extra = {}
+    if trainer.buffer is not None:
+        extra["buffer"] = {
+            "capacity": trainer.buffer.capacity,
+            "n_seen": trainer.buffer.n_seen,
+            "task_counts": trainer.buffer.task_counts(),
+        }
+    results = build_results(to_dict(cfg), [t.name for t in test_tasks], raw, extra)
+    write_outputs(results, out_dir)
+    return results
+
+
+def write_outputs(results: dict[str, Any], out_dir: str | Path) -> None:
+    """``results.json``, ``table.md``, ``heatmap_abs_rel.png`` and (with per-epoch data) ``curves.png``."""
+    out_dir = Path(out_dir)
+    atomic_write_json(out_dir / RESULTS, results)
+    atomic_write_bytes(out_dir / "table.md", tables.run_table(results).encode())
+    figures.heatmap(results, out_dir / "heatmap_abs_rel.png", "abs_rel")
+    figures.curves(results, out_dir / "curves.png", "a1")
+
+
+def read_results(path: str | Path) -> dict[str, Any]:
+    """Load a ``results.json`` (a run directory or the file itself), with a clear error if it is not one."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / RESULTS
+    try:
+        results = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DataError(f"report: no results file {path}") from None
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DataError(f"report: cannot read {path}: {exc}") from None
+    if not isinstance(results, dict) or results.get("format") != RESULTS_FORMAT:
+        raise DataError(f"report: {path} is not a minidepthcl results file")
+    return results
+
+
+def write_comparison(runs: list[dict[str, Any]], out_dir: str | Path) -> str:
+    """``comparison.md`` and ``comparison.json`` (Table 2 style, mean ± std over seeds); returns the table."""
+    rows = tables.comparison_rows(runs)
+    md = tables.comparison_table(rows)
+    tasks = runs[0]["tasks"] if runs else []
+    header = f"# Comparison on {' -> '.join(tasks)} ({len(runs)} runs)\n\n"
+    atomic_write_bytes(Path(out_dir) / "comparison.md", (header + md).encode())
+    atomic_write_json(
+        Path(out_dir) / "comparison.json", {"tasks": tasks, "rows": tables.comparison_json(rows)}
+    )
+    return md
