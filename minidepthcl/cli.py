@@ -28,6 +28,7 @@ from minidepthcl.config import (
     default_data_root,
     parse_real_task,
 )
+from minidepthcl.continual import distributed
 from minidepthcl.errors import ConfigError, DataError, MiniDepthCLError
 
 #: Test hook (documented in tests/): stop a ``train`` run after this global step, as if killed.
@@ -192,19 +193,29 @@ def cmd_train(args: argparse.Namespace) -> int:
     cfg = _config_from_args(args)
     out = Path(args.out)
     check_run_dir(out, args.resume)  # before rendering or loading anything
-    root = ensure_data(cfg, args.quiet)
-    train, test = load_tasks(cfg, root)
-    stop = os.environ.get(STOP_ENV)
-    results = train_run(
-        cfg,
-        out,
-        train,
-        test,
-        resume=args.resume,
-        quiet=args.quiet,
-        stop_after_step=int(stop) if stop else None,
-        log=_printer(args.quiet),
-    )
+    info = distributed.init(cfg.device)  # a no-op unless launched by torchrun
+    try:
+        if info.is_main:
+            root = ensure_data(cfg, args.quiet)
+        distributed.barrier(info)
+        if not info.is_main:  # rank 0 rendered (or found) the data: read it, never write it concurrently
+            root = None if cfg.data.real else data_root(cfg)
+        train, test = load_tasks(cfg, root)
+        stop = os.environ.get(STOP_ENV)
+        results = train_run(
+            cfg,
+            out,
+            train,
+            test,
+            resume=args.resume,
+            quiet=args.quiet,
+            stop_after_step=int(stop) if stop else None,
+            log=_printer(args.quiet),
+        )
+    finally:
+        distributed.shutdown(info)
+    if not info.is_main:
+        return 0
     s = results["models"][results["report_model"]]["summary"]
     print(
         f"{results['method']}: mu_final abs_rel {s['abs_rel']['final']:.3f}, a1 {s['a1']['final']:.3f}"

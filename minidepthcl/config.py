@@ -70,6 +70,9 @@ class TrainConfig:
     max_depth: float = 100.0
     padding: str = "zeros"
     automask: bool = True
+    amp: str = (
+        "off"  # mixed precision of the networks: "off", "bf16" (CPU or GPU), "fp16" (GPU, loss scaling)
+    )
 
 
 @dataclass
@@ -310,6 +313,7 @@ def validate(cfg: RunConfig) -> None:
         ("train.smoothness_weight", cfg.train.smoothness_weight >= 0, "a number >= 0"),
         ("train.min_depth", 0 < cfg.train.min_depth < cfg.train.max_depth, "0 < min_depth < max_depth"),
         ("train.padding", cfg.train.padding in ("zeros", "border"), "'zeros' or 'border'"),
+        ("train.amp", cfg.train.amp in ("off", "bf16", "fp16"), "'off', 'bf16' or 'fp16'"),
         ("method.buffer_size", cfg.method.buffer_size >= 0, "an integer >= 0"),
         ("method.alpha", 0 <= cfg.method.alpha <= 1, "a number in [0, 1]"),
         ("method.nu", 0 < cfg.method.nu <= 1, "a probability in (0, 1]"),

@@ -103,7 +103,8 @@ def train_run(
             "task_counts": trainer.buffer.task_counts(),
         }
     results = build_results(to_dict(cfg), [t.name for t in test_tasks], raw, extra)
-    write_outputs(results, out_dir)
+    if trainer.dist.is_main:  # in a torchrun job every rank holds the same results; rank 0 writes them
+        write_outputs(results, out_dir)
     return results
 
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from torch import nn
 
 from minidepthcl.data.augment import color_jitter, flip_batch
 from minidepthcl.models import DepthPoseModel
@@ -57,8 +58,11 @@ def prepare_inputs(
 ) -> StepInputs:
     """Concatenate X_B and X_M, move to ``device``, augment (flip all frames, jitter the network inputs)."""
     parts = [stream] if memory is None else [stream, memory]
-    frames = torch.cat([p["frames"] for p in parts]).to(device, non_blocking=True)
-    K = torch.cat([p["K"] for p in parts]).to(device, non_blocking=True).float()
+    frames, K = torch.cat([p["frames"] for p in parts]), torch.cat([p["K"] for p in parts])
+    if torch.device(device).type == "cuda":  # pinned host memory: the copies below run asynchronously
+        frames, K = frames.pin_memory(), K.pin_memory()
+    frames = frames.to(device, non_blocking=True)
+    K = K.to(device, non_blocking=True).float()
     frames = frames.float().div_(255.0)
     n = frames.shape[0]
     # Draw flips and jitter factors unconditionally so the random stream does not depend on the switches.
@@ -69,38 +73,45 @@ def prepare_inputs(
     return StepInputs(net_frames, frames, K, 0 if memory is None else int(memory["frames"].shape[0]))
 
 
-def _predict(model: DepthPoseModel, frames: torch.Tensor, K: torch.Tensor):
-    """Depth for the target (frame index 1) and ``T_{s<-t}`` for the sources (0, 2); learned K if enabled."""
+def _predict(model: nn.Module, frames: torch.Tensor, K: torch.Tensor, autocast: torch.dtype | None):
+    """Depth for the target (frame index 1) and ``T_{s<-t}`` for the sources (0, 2); learned K if enabled.
+
+    ``model`` is a :class:`DepthPoseModel` or its DistributedDataParallel wrapper (hence the call of
+    ``forward``). With ``autocast`` the networks run in that precision; the losses always see float32.
+    """
     target, sources = frames[:, 1], frames[:, [0, 2]]
-    disps = model.forward_depth(target)
-    pose = model.forward_pose(target, sources)
-    return disps, pose.T, (K if pose.K is None else pose.K)
+    with torch.autocast(frames.device.type, dtype=autocast or torch.float32, enabled=autocast is not None):
+        disps, pose = model(target, sources)
+    disps, T = [d.float() for d in disps], pose.T.float()
+    return disps, T, (K if pose.K is None else pose.K.float())
 
 
 def compute_losses(
-    working: DepthPoseModel,
+    working: nn.Module,
     context: DepthPoseModel | None,
     inputs: StepInputs,
     settings: LossSettings,
     use_stc: bool,
     rng: np.random.Generator | None,
+    autocast: torch.dtype | None = None,
 ) -> dict[str, torch.Tensor]:
     """Forward the working model (and the context model on X_M when STC is on) and build the losses.
 
     Args:
-        working: the working model WM (train mode, gradients on).
+        working: the working model WM (train mode, gradients on), possibly wrapped in DDP.
         context: the context model CM (eval mode); only used when ``use_stc``.
         inputs: the prepared batch.
         settings: loss hyper-parameters.
         use_stc: apply ``beta L_STC(X_M)`` this step (after warm-up, with a memory batch, beta > 0).
         rng: generator of Algorithm 1's crop windows.
+        autocast: run the networks in this reduced precision (``torch.bfloat16`` / ``torch.float16``).
 
     Returns:
         dict with ``total`` (to backpropagate), ``depth`` (L_depth = L_Task), ``stc``, ``photometric``,
         ``smoothness`` (scalars).
     """
     frames, loss_frames = inputs.net_frames, inputs.loss_frames
-    disps, T, K = _predict(working, frames, inputs.K)
+    disps, T, K = _predict(working, frames, inputs.K, autocast)
     out = objective.depth_loss(
         loss_frames[:, 1],
         loss_frames[:, [0, 2]],
@@ -120,7 +131,7 @@ def compute_losses(
     if use_stc and m > 0 and context is not None and settings.beta > 0:
         H, W = loss_frames.shape[-2:]
         with torch.no_grad():
-            cm_disps, cm_T, cm_K = _predict(context, frames[-m:], inputs.K[-m:])
+            cm_disps, cm_T, cm_K = _predict(context, frames[-m:], inputs.K[-m:], autocast)
             _, cm_depths = objective.upsampled_depths(cm_disps, H, W, settings.min_depth, settings.max_depth)
             synth_context = objective.synthesize_targets(
                 loss_frames[-m:, [0, 2]], cm_depths, cm_K, cm_T, padding=settings.padding

@@ -30,11 +30,12 @@ import torch
 from tqdm import tqdm
 
 from minidepthcl.config import RunConfig, to_dict
+from minidepthcl.continual import distributed
 from minidepthcl.continual.buffer import ReservoirBuffer
 from minidepthcl.continual.step import LossSettings, compute_losses, prepare_inputs
 from minidepthcl.data.tasks import ConcatTask, TaskSource
 from minidepthcl.errors import CheckpointError
-from minidepthcl.evaluation.evaluate import evaluate_tasks
+from minidepthcl.evaluation.evaluate import per_image_errors
 from minidepthcl.io import atomic_torch_save, load_checkpoint
 from minidepthcl.models import DepthPoseModel
 from minidepthcl.ops.memory import ema_step_
@@ -42,6 +43,7 @@ from minidepthcl.ops.memory import ema_step_
 # Random stream ids (the second word of every seed sequence).
 DATA_ORDER, AUGMENT, MEMORY_DRAW, RESERVOIR, EMA, CROP = range(6)
 CHECKPOINT = "checkpoint.pt"
+AMP_DTYPES = {"off": None, "bf16": torch.bfloat16, "fp16": torch.float16}
 
 
 class Interrupted(RuntimeError):
@@ -73,6 +75,7 @@ class Trainer:
         stop_after_step: test hook, raise :class:`Interrupted` after this global step (no checkpoint).
         log: called with one line of text per task / evaluation.
         on_epoch_end: called as ``f(trainer, task_idx, epoch)`` after every epoch (benchmarks, diagnostics).
+        dist: the ``torch.distributed`` job (default: from the environment; one process without torchrun).
     """
 
     def __init__(
@@ -85,14 +88,19 @@ class Trainer:
         stop_after_step: int | None = None,
         log: Callable[[str], None] | None = None,
         on_epoch_end: Callable[[Trainer, int, int], None] | None = None,
+        dist: distributed.DistInfo | None = None,
     ) -> None:
         self.cfg = cfg
+        self.dist = dist or distributed.from_env()
         self.on_epoch_end = on_epoch_end
         self.out_dir = Path(out_dir)
-        self.quiet = quiet
+        self.quiet = quiet or not self.dist.is_main
         self.stop_after_step = stop_after_step
-        self.log = log or (lambda line: None)
-        self.device = torch.device(cfg.device)
+        self.log = log if (log and self.dist.is_main) else (lambda line: None)
+        self.device = distributed.device_for(cfg.device, self.dist)
+        self.autocast = AMP_DTYPES[cfg.train.amp]
+        # fp16 gradients need loss scaling; bf16 has float32's range and does not
+        self.scaler = torch.amp.GradScaler(self.device.type, enabled=cfg.train.amp == "fp16")
         self.test_tasks = test_tasks
         self.stream = [ConcatTask(train_tasks)] if cfg.method.joint else list(train_tasks)
         m, t = cfg.method, cfg.train
@@ -108,6 +116,7 @@ class Trainer:
         )
         torch.manual_seed(cfg.seed)
         self.working = DepthPoseModel.from_config(cfg.model).to(self.device)
+        self.net = distributed.wrap(self.working, self.dist, self.device)  # what the forward pass calls
         self.context: DepthPoseModel | None = None
         if m.context_model:
             self.context = copy.deepcopy(self.working).eval()
@@ -129,9 +138,10 @@ class Trainer:
 
     # ----------------------------------------------------------------------------------------------- budget
     def steps_per_epoch(self, task: TaskSource) -> int:
+        """Steps per epoch: ``train.steps_per_epoch``, or one pass over the task (split over the ranks)."""
         if self.cfg.train.steps_per_epoch > 0:
             return self.cfg.train.steps_per_epoch
-        return max(1, len(task) // self.cfg.train.batch_size)
+        return max(1, len(task) // (self.cfg.train.batch_size * self.dist.world_size))
 
     def epochs(self) -> int:
         return self.cfg.train.epochs_per_task
@@ -179,6 +189,15 @@ class Trainer:
             self.progress = Progress(task=task_idx + 1, global_step=self.progress.global_step)
             self.optimizer = self._new_optimizer()  # the next task starts afresh (lr reset, new Adam moments)
             self.save_checkpoint()
+        if self.dist.enabled:
+            models = {"working": self.working, "context": self.context}
+            sums = {
+                k: distributed.all_gather(distributed.checksum(m), self.dist) for k, m in models.items() if m
+            }
+            self.results["distributed"] = {
+                "world_size": self.dist.world_size,
+                "identical_across_ranks": {k: len(set(v)) == 1 for k, v in sums.items()},
+            }
         return self.results
 
     def _train_task(self, task_idx: int) -> None:
@@ -220,11 +239,17 @@ class Trainer:
             bar.close()
 
     def _epoch_order(self, task: TaskSource, task_idx: int, epoch: int, steps: int) -> np.ndarray:
-        """Sample indices of an epoch: concatenated permutations, enough for ``steps`` full batches."""
+        """This rank's sample indices of an epoch: concatenated permutations (the same on every rank),
+        enough for ``steps`` full batches on every rank, then this rank's shard."""
         rng = step_rng(self.cfg.seed, DATA_ORDER, task_idx, epoch)
-        need = steps * self.cfg.train.batch_size
+        need = steps * self.cfg.train.batch_size * self.dist.world_size
         chunks = [rng.permutation(len(task)) for _ in range(math.ceil(need / len(task)))]
-        return np.concatenate(chunks)[:need]
+        return distributed.shard(np.concatenate(chunks)[:need], self.dist)
+
+    def _rng(self, stream: int, step: int) -> np.random.Generator:
+        """A per-step stream; in a multi-process job every rank draws its own (the EMA draw excepted)."""
+        rank = (self.dist.rank,) if self.dist.enabled and stream != EMA else ()
+        return step_rng(self.cfg.seed, stream, step, *rank)
 
     def train_step(
         self, batch: dict[str, torch.Tensor], lr: float, use_stc: bool, alpha: float
@@ -233,27 +258,31 @@ class Trainer:
         cfg, n = self.cfg, self.progress.global_step
         memory = None
         if self.buffer is not None:
-            memory = self.buffer.sample(cfg.train.memory_batch_size, step_rng(cfg.seed, MEMORY_DRAW, n))
+            memory = self.buffer.sample(cfg.train.memory_batch_size, self._rng(MEMORY_DRAW, n))
         inputs = prepare_inputs(
-            batch, memory, step_rng(cfg.seed, AUGMENT, n), cfg.data.jitter, cfg.data.flip, self.device
+            batch, memory, self._rng(AUGMENT, n), cfg.data.jitter, cfg.data.flip, self.device
         )
         self.working.train()
         for group in self.optimizer.param_groups:
             group["lr"] = lr
         losses = compute_losses(
-            self.working, self.context, inputs, self.loss_settings, use_stc, step_rng(cfg.seed, CROP, n)
+            self.net, self.context, inputs, self.loss_settings, use_stc, self._rng(CROP, n), self.autocast
         )
         self.optimizer.zero_grad(set_to_none=True)
-        losses["total"].backward()
+        self.scaler.scale(losses["total"]).backward()
         if cfg.train.grad_clip > 0:
+            self.scaler.unscale_(self.optimizer)
             torch.nn.utils.clip_grad_norm_(self.working.parameters(), cfg.train.grad_clip)
-        self.optimizer.step()
+        self.scaler.step(self.optimizer)
+        self.scaler.update()
         if self.context is not None:
-            ema_step_(
-                self.context, self.working, n, step_rng(cfg.seed, EMA, n), alpha=alpha, nu=cfg.method.nu
+            updated = ema_step_(
+                self.context, self.working, n, self._rng(EMA, n), alpha=alpha, nu=cfg.method.nu
             )
+            if updated:  # parameters agree across ranks (DDP); make the BatchNorm statistics agree too
+                distributed.broadcast_buffers_(self.context, self.dist)
         if self.buffer is not None:
-            self.buffer.add(batch, step_rng(cfg.seed, RESERVOIR, n))
+            self.buffer.add(batch, self._rng(RESERVOIR, n))
         out = {k: float(v.detach()) for k, v in losses.items()}
         if not math.isfinite(out["total"]):
             raise FloatingPointError(f"training diverged: loss is {out['total']} at step {n}")
@@ -285,14 +314,22 @@ class Trainer:
         return {name: out[name] for name in self.cfg.method.evaluate}
 
     def evaluate(self) -> dict[str, list[dict[str, float]]]:
-        """One row of A per evaluated model: the metrics on every task's test set."""
-        t = self.cfg.train
-        row = {
-            name: evaluate_tasks(
-                model, self.test_tasks, self.device, self.cfg.eval.batch_size, t.min_depth, t.max_depth
-            )
-            for name, model in self.models().items()
-        }
+        """One row of A per evaluated model: the mean metrics on every task's test set.
+
+        In a multi-process job every rank scores its shard of each test set and the per-image errors are
+        gathered, so every rank holds the same row.
+        """
+        t, row = self.cfg.train, {}
+        distributed.broadcast_buffers_(self.working, self.dist)  # rank 0's BatchNorm statistics everywhere
+        for name, model in self.models().items():
+            row[name] = []
+            for task in self.test_tasks:
+                shard = distributed.shard(np.arange(len(task)), self.dist)
+                errors = per_image_errors(
+                    model, task, self.device, self.cfg.eval.batch_size, t.min_depth, t.max_depth, shard
+                )
+                parts = distributed.all_gather(errors, self.dist)
+                row[name].append({k: float(np.concatenate([p[k] for p in parts]).mean()) for k in errors})
         return row
 
     def _record_curve(self, task_idx: int, epoch: int, row: dict[str, list[dict[str, float]]]) -> None:
@@ -308,7 +345,13 @@ class Trainer:
 
     # ------------------------------------------------------------------------------------------ checkpoint
     def save_checkpoint(self) -> None:
+        """Everything a resume needs, written atomically by rank 0 (every rank's buffer included)."""
         p = self.progress
+        distributed.broadcast_buffers_(self.working, self.dist)
+        buffers = distributed.all_gather(None if self.buffer is None else self.buffer.state_dict(), self.dist)
+        if not self.dist.is_main:
+            distributed.barrier(self.dist)
+            return
         state = {
             "format": "minidepthcl-checkpoint",
             "config": to_dict(self.cfg),
@@ -321,12 +364,15 @@ class Trainer:
             "working": self.working.state_dict(),
             "context": None if self.context is None else self.context.state_dict(),
             "optimizer": self.optimizer.state_dict(),
-            "buffer": None if self.buffer is None else self.buffer.state_dict(),
+            "buffer": buffers,  # one per rank
+            "world_size": self.dist.world_size,
+            "scaler": self.scaler.state_dict(),
             "results": self.results,
             "loss_sums": self._loss_sums,
             "torch_rng": torch.get_rng_state(),
         }
         atomic_torch_save(state, self.out_dir / CHECKPOINT)
+        distributed.barrier(self.dist)
 
     def resume(self, path: str | Path | None = None) -> None:
         """Restore everything from a checkpoint written by this configuration."""
@@ -336,13 +382,19 @@ class Trainer:
                 "checkpoint: it was written by a different configuration; resume with the same command "
                 "(preset, method, --set options) or start a new --out directory"
             )
+        if state.get("world_size", 1) != self.dist.world_size:
+            raise CheckpointError(
+                f"checkpoint: written by {state.get('world_size', 1)} processes, resumed with "
+                f"{self.dist.world_size}; resume with the same number of processes"
+            )
         try:
             self.working.load_state_dict(state["working"])
             if self.context is not None:
                 self.context.load_state_dict(state["context"])
             self.optimizer.load_state_dict(state["optimizer"])
+            self.scaler.load_state_dict(state["scaler"])
             if self.buffer is not None:
-                self.buffer.load_state_dict(state["buffer"])
+                self.buffer.load_state_dict(state["buffer"][self.dist.rank])
         except (RuntimeError, KeyError, ValueError, TypeError) as exc:
             raise CheckpointError(f"checkpoint: does not match this run's models or buffer ({exc})") from None
         self.progress = Progress(**state["progress"])

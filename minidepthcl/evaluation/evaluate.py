@@ -23,25 +23,28 @@ def predict_depth(
 
 
 @torch.no_grad()
-def evaluate_task(
+def per_image_errors(
     model: DepthPoseModel,
     task: TaskSource,
     device: torch.device | str = "cpu",
     batch_size: int = 16,
     min_depth: float = 0.1,
     max_depth: float = 100.0,
-) -> dict[str, float]:
-    """Mean of the 7 depth metrics over a test set (the model is put in eval mode, then restored).
+    indices: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
+    """The 7 depth metrics of every test image (``indices``: a subset, e.g. one rank's shard).
 
     Predictions are resized to the GT resolution if they differ, median-scaled per image and clamped to the
-    task's range ``task.eval`` (DESIGN.md, "The CUDE protocol and metrics").
+    task's range ``task.eval`` (DESIGN.md, "The CUDE protocol and metrics"). The model is put in eval mode,
+    then restored.
     """
+    indices = np.arange(len(task)) if indices is None else np.asarray(indices)
     was_training = model.training
     model.eval()
-    per_image: dict[str, list[np.ndarray]] = {name: [] for name in metrics.METRIC_NAMES}
+    per_image: dict[str, list[np.ndarray]] = {name: [np.zeros(0)] for name in metrics.METRIC_NAMES}
     try:
-        for start in range(0, len(task), batch_size):
-            batch = task.batch(np.arange(start, min(start + batch_size, len(task))))
+        for start in range(0, len(indices), batch_size):
+            batch = task.batch(indices[start : start + batch_size])
             if "depth" not in batch:
                 raise ValueError(f"task: {task.name} has no ground-truth depth (a test split is needed)")
             images = batch["frames"][:, 1].to(device).float().div_(255.0)
@@ -56,7 +59,20 @@ def evaluate_task(
                 per_image[name].append(errors[name].cpu().numpy())
     finally:
         model.train(was_training)
-    return {name: float(np.concatenate(v).mean()) for name, v in per_image.items()}
+    return {name: np.concatenate(v) for name, v in per_image.items()}
+
+
+def evaluate_task(
+    model: DepthPoseModel,
+    task: TaskSource,
+    device: torch.device | str = "cpu",
+    batch_size: int = 16,
+    min_depth: float = 0.1,
+    max_depth: float = 100.0,
+) -> dict[str, float]:
+    """Mean of the 7 depth metrics over a test set (:func:`per_image_errors`)."""
+    errors = per_image_errors(model, task, device, batch_size, min_depth, max_depth)
+    return {name: float(v.mean()) for name, v in errors.items()}
 
 
 def evaluate_tasks(

@@ -72,6 +72,7 @@ def build_results(
         "curves": raw.get("curves", {}),
         "losses": raw.get("losses", []),
         "timings": raw.get("timings", {}),
+        **({"distributed": raw["distributed"]} if "distributed" in raw else {}),
         **(extra or {}),
     }
 

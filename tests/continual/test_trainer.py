@@ -183,3 +183,10 @@ def test_results_document_schema(fake_tasks, tmp_path):
         }
     for name in ("results.json", "table.md", "heatmap_abs_rel.png", "checkpoint.pt"):
         assert (tmp_path / name).is_file()
+
+
+def test_bf16_autocast_trains_and_keeps_float32_losses(fake_tasks, tmp_path):
+    res = train_run(_cfg("monodepthcl", 'train.amp="bf16"'), tmp_path, *fake_tasks, quiet=True)
+    A = np.array(res["models"]["working"]["matrices"]["abs_rel"])
+    assert np.isfinite(A).all()
+    assert all(np.isfinite(loss["total"]) for loss in res["losses"])
