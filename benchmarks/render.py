@@ -4,10 +4,19 @@
     python benchmarks/render.py --no-dataset    # fps table only
     python benchmarks/render.py --sizes 48x160 96x320 --repeats 5
     python benchmarks/render.py --consistency   # also the GT-warp check per domain (README table)
+    python benchmarks/render.py --signal --no-fps --no-dataset   # photometric signal per band of rows
 
 fps = frames / wall time of ``render_sequence`` (scene building included, the per-process texture atlas built
 once beforehand), median over ``--repeats`` sequences. The dataset time is a cold ``render_dataset`` into a
 temporary directory with the default worker count (min(2, cpu count)).
+
+``--signal``: per domain and band of image rows (6 bands: 8 rows each at 48x160), the training loss's
+per-pixel error (0.85 SSIM + 0.15 L1) of the unwarped source vs the target ("identity") and of the GT-depth
++ GT-pose warp vs the target ("warp"), on static, in-view, non-occluded pixels only (no sky, ego bonnet or
+moving cars), sources t-1 and t+1 of 8 targets in each of 4 test sequences, stops skipped. The signal ratio
+identity / warp is what self-supervision can learn depth from: ~1 means any depth explains that band. The
+``ground`` columns restrict the same to road / floor pixels (world y = 0 by the GT). ``--erode`` keeps only
+pixels whose whole 3x3 SSIM window is judged (the texture alone, without nearby silhouettes and borders).
 """
 
 from __future__ import annotations
@@ -21,10 +30,12 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from data_synth import CUDE4, DOMAINS, TINY, render_dataset, render_sequence
-from data_synth.consistency import photometric_floor, sequence_consistency
+from data_synth.consistency import photometric_floor, sequence_consistency, signal_bands
 
 
 def _cpu() -> float:
@@ -52,6 +63,38 @@ def consistency(domain: str, size: tuple[int, int], n: int, frames: int) -> dict
     return {k: statistics.fmean(r[k] for r in rows) for k in rows[0]}
 
 
+def signal(
+    domain: str, size: tuple[int, int], n: int, frames: int, bands: int = 6, erode: bool = False
+) -> dict:
+    """:func:`signal_bands` pooled over ``n`` test sequences of ``frames`` frames."""
+    total: dict = {}
+    for i in range(n):
+        seq = render_sequence(domain, seed=0, split="test", index=i, size=size, frames=frames)
+        r = signal_bands(seq, bands, erode=erode)
+        for k, v in r.items():
+            total[k] = v if k == "rows" else total.get(k, 0) + v
+    return total
+
+
+def _ratio(a: float, b: float) -> str:
+    return f"{a / b:.2f}" if b > 0 else "-"
+
+
+def print_signal(domain: str, r: dict) -> None:
+    n, g = r["n"], r["ground"]
+    for j, (r0, r1) in enumerate(r["rows"]):
+        i, w = (r["identity"][j] / n[j], r["warp"][j] / n[j]) if n[j] else (np.nan, np.nan)
+        gi, gw = (r["ground_identity"][j] / g[j], r["ground_warp"][j] / g[j]) if g[j] else (np.nan, np.nan)
+        print(
+            f"| {domain} | {r0}-{r1} | {i:.3f} | {w:.3f} | {_ratio(i, w)} | {g[j] / max(n[j], 1):.0%} | "
+            f"{gi:.3f} | {gw:.3f} | {_ratio(gi, gw)} |"
+        )
+    i, w = r["identity"].sum() / n.sum(), r["warp"].sum() / n.sum()
+    print(
+        f"| {domain} | all | {i:.3f} | {w:.3f} | {_ratio(i, w)} | {g.sum() / n.sum():.0%} | | | |", flush=True
+    )
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--sizes", nargs="+", default=["48x160", "192x640"])
@@ -59,14 +102,31 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--no-dataset", action="store_true", help="skip the tiny CUDE-4 timing")
     p.add_argument("--consistency", action="store_true", help="GT-warp check per domain at the first size")
+    p.add_argument("--signal", action="store_true", help="photometric signal per band of rows, first size")
+    p.add_argument("--erode", action="store_true", help="--signal on pixels with a fully judged 3x3 window")
+    p.add_argument("--no-fps", action="store_true", help="skip the fps table")
     args = p.parse_args()
     sizes = [tuple(int(x) for x in s.split("x")) for s in args.sizes]
     print(f"cpu count {os.cpu_count()}, load average {os.getloadavg()[0]:.2f}")
-    print("| domain | " + " | ".join(f"fps {h}x{w}" for h, w in sizes) + " |")
-    print("|---|" + "---|" * len(sizes))
-    for d in args.domains:
-        row = [fps(d, s, frames=10 if s[0] * s[1] <= 96 * 320 else 3, repeats=args.repeats) for s in sizes]
-        print(f"| {d} | " + " | ".join(f"{r:.1f}" for r in row) + " |", flush=True)
+    if not args.no_fps:
+        print("| domain | " + " | ".join(f"fps {h}x{w}" for h, w in sizes) + " |")
+        print("|---|" + "---|" * len(sizes))
+        for d in args.domains:
+            row = [
+                fps(d, s, frames=10 if s[0] * s[1] <= 96 * 320 else 3, repeats=args.repeats) for s in sizes
+            ]
+            print(f"| {d} | " + " | ".join(f"{r:.1f}" for r in row) + " |", flush=True)
+    if args.signal:
+        size = sizes[0]
+        print(
+            f"\nPhotometric signal at {size[0]}x{size[1]}: 4 test sequences x 10 frames, sources t-1 and t+1"
+        )
+        print(
+            "| domain | rows | identity | warp | ratio | ground | ground id. | ground warp | ground ratio |"
+        )
+        print("|---|---|---|---|---|---|---|---|---|")
+        for d in args.domains:
+            print_signal(d, signal(d, size, 4, 10, erode=args.erode))
     if args.consistency:
         size = sizes[0]
         print(f"\nGT-warp check at {size[0]}x{size[1]}: 4 test sequences x 10 frames, sources t-1 and t+1")

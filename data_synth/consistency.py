@@ -14,6 +14,7 @@ import numpy as np
 
 from data_synth.raycast import SKY_DEPTH
 from minidepthcl.reference.camera import backproject, project, transform_points
+from minidepthcl.reference.photometric import photometric_error
 from minidepthcl.reference.warp import bilinear_sample, view_synthesis
 
 
@@ -30,15 +31,15 @@ def static_mask(seq: dict, t: int) -> np.ndarray:
     return m
 
 
-def warp_check(seq: dict, t: int, s: int, rel_tol: float = 0.01, edge_tol: float = 0.3) -> dict[str, float]:
-    """Photometric and geometric consistency of warping frame ``s`` into frame ``t``.
+def _checked_pixels(
+    seq: dict, t: int, s: int, rel_tol: float = 0.01, edge_tol: float = 0.3
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The pixels of frame ``t`` that warping frame ``s`` must reproduce (see the module docstring).
 
-    Returns ``warp`` (mean |I_t - I_hat_t| over the checked pixels, images in [0, 1]), ``identity`` (mean |I_t
-    - I_s| over the same pixels), ``fraction`` (checked / all pixels) and ``geometry`` (median, over in-view
-    static pixels, of the relative difference between the z of each pixel's 3D point in the source camera and
-    the source's own depth at its projection: ~0 when hit points are consistent across frames).
+    Returns ``ok`` ``(H, W)`` (checked pixels), ``synth`` ``(H, W, 3)`` (frame s warped into t, [0, 1]),
+    ``geo`` ``(H, W)`` (relative z disagreement) and ``geo_px`` ``(H, W)`` (pixels where ``geo`` is judged).
     """
-    rgb = seq["rgb"].astype(np.float64) / 255.0
+    rgb_s = seq["rgb"][s].astype(np.float64) / 255.0
     depth = seq["depth"].astype(np.float64)
     K = seq["K"][None].astype(np.float64)
     T = relative_pose(seq["poses"], t, s)[None]
@@ -66,16 +67,100 @@ def warp_check(seq: dict, t: int, s: int, rel_tol: float = 0.01, edge_tol: float
     geo = np.abs(inv_at * z - 1.0)
     geo_px = ok.copy()
     ok &= geo < rel_tol
-    synth = view_synthesis(np.moveaxis(rgb[s], -1, 0)[None], D, K, T)[0]
-    err = np.abs(np.moveaxis(synth, 0, -1) - rgb[t]).mean(-1)
-    ident = np.abs(rgb[s] - rgb[t]).mean(-1)
+    synth = np.moveaxis(view_synthesis(np.moveaxis(rgb_s, -1, 0)[None], D, K, T)[0], 0, -1)
+    return ok, synth, geo, geo_px
+
+
+def warp_check(seq: dict, t: int, s: int, rel_tol: float = 0.01, edge_tol: float = 0.3) -> dict[str, float]:
+    """Photometric and geometric consistency of warping frame ``s`` into frame ``t``.
+
+    Returns ``warp`` (mean |I_t - I_hat_t| over the checked pixels, images in [0, 1]), ``identity`` (mean |I_t
+    - I_s| over the same pixels), ``fraction`` (checked / all pixels) and ``geometry`` (median, over in-view
+    static pixels, of the relative difference between the z of each pixel's 3D point in the source camera and
+    the source's own depth at its projection: ~0 when hit points are consistent across frames).
+    """
+    ok, synth, geo, geo_px = _checked_pixels(seq, t, s, rel_tol, edge_tol)
+    rgb_t = seq["rgb"][t].astype(np.float64) / 255.0
+    rgb_s = seq["rgb"][s].astype(np.float64) / 255.0
+    err = np.abs(synth - rgb_t).mean(-1)
+    ident = np.abs(rgb_s - rgb_t).mean(-1)
     n = int(ok.sum())
+    H, W = ok.shape
     return {
         "warp": float(err[ok].mean()) if n else float("nan"),
         "identity": float(ident[ok].mean()) if n else float("nan"),
         "fraction": n / (H * W),
         "geometry": float(np.median(geo[geo_px])) if geo_px.any() else float("nan"),
     }
+
+
+def ground_mask(seq: dict, t: int, tol: float = 2e-3) -> np.ndarray:
+    """``(H, W)`` pixels of frame ``t`` whose GT 3D point lies on the ground / floor plane (world y = 0)."""
+    depth = seq["depth"][t].astype(np.float64)
+    X = backproject(depth[None, None], np.linalg.inv(seq["K"][None].astype(np.float64)))[0].reshape(3, -1)
+    P = seq["poses"][t]
+    y = (P[1, :3] @ X + P[1, 3]).reshape(depth.shape)
+    return (np.abs(y) < tol * depth + 1e-3) & static_mask(seq, t)
+
+
+def erode3(mask: np.ndarray) -> np.ndarray:
+    """``mask`` and all its 8 neighbours (outside the image counts as set: SSIM pads by reflection)."""
+    p = np.pad(mask, 1, constant_values=True)
+    H, W = mask.shape
+    out = mask.copy()
+    for dv in (0, 1, 2):
+        for du in (0, 1, 2):
+            out &= p[dv : dv + H, du : du + W]
+    return out
+
+
+def signal_bands(
+    seq: dict, bands: int = 6, frames: list[int] | None = None, erode: bool = False
+) -> dict[str, np.ndarray]:
+    """Photometric signal per band of image rows: the training loss's per-pixel error (DESIGN.md, 0.85 SSIM +
+    0.15 L1, ``minidepthcl.reference.photometric.photometric_error``) of the unwarped source vs the target
+    ("identity") and of the GT-depth + GT-pose warp of the source vs the target ("warp").
+
+    Sources t-1 and t+1 of every interior target (or ``frames``), each pair on its own (no min); pairs whose
+    poses are identical (stops) are skipped. Only the pixels :func:`warp_check` judges count (static, in view,
+    not occluded, no depth edge, not sky / ego vehicle / moving); with ``erode``, only those whose whole 3x3
+    SSIM window is judged (the error of the texture alone, not of nearby silhouettes or the image border).
+    Returns per band
+    ``(bands,)`` sums, so that several sequences can be pooled: ``n`` (pixels), ``identity``, ``warp`` (error
+    sums), ``ground`` (pixels on the ground / floor), ``ground_identity``, ``ground_warp``; and ``rows``
+    ``(bands, 2)`` (first, last row).
+    The signal ratio of a band is ``identity / warp``.
+    """
+    rgb = seq["rgb"].astype(np.float64) / 255.0
+    T, H = rgb.shape[:2]
+    frames = list(range(1, T - 1)) if frames is None else frames
+    edges = np.linspace(0, H, bands + 1).round().astype(int)
+    band_of_row = np.searchsorted(edges, np.arange(H), side="right") - 1
+    out = {k: np.zeros(bands) for k in ("n", "identity", "warp", "ground", "ground_identity", "ground_warp")}
+    for t in frames:
+        target = np.moveaxis(rgb[t], -1, 0)[None]
+        ground = ground_mask(seq, t)
+        for s in (t - 1, t + 1):
+            if np.array_equal(seq["poses"][s], seq["poses"][t]):
+                continue
+            ok, synth, _, _ = _checked_pixels(seq, t, s)
+            if erode:
+                ok = erode3(ok)
+            e_id = photometric_error(target, np.moveaxis(rgb[s], -1, 0)[None])[0, 0]
+            e_wp = photometric_error(target, np.moveaxis(np.clip(synth, 0, 1), -1, 0)[None])[0, 0]
+            b = np.broadcast_to(band_of_row[:, None], ok.shape)
+            g = ok & ground
+            for key, m, e in (
+                ("n", ok, None),
+                ("identity", ok, e_id),
+                ("warp", ok, e_wp),
+                ("ground", g, None),
+                ("ground_identity", g, e_id),
+                ("ground_warp", g, e_wp),
+            ):
+                out[key] += np.bincount(b[m], None if e is None else e[m], minlength=bands)
+    out["rows"] = np.stack([edges[:-1], edges[1:] - 1], -1)
+    return out
 
 
 def sequence_consistency(seq: dict, frames: list[int] | None = None) -> dict[str, float]:

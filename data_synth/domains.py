@@ -84,13 +84,14 @@ DOMAINS: dict[str, DomainSpec] = {
         ),
         DomainSpec(
             "nyuv2",
-            "indoor rooms (3-8 m), handheld camera, furniture, lamps; depth <= 10 m; wide field of view",
+            "indoor rooms (4-9 m), a handheld camera walking in, furniture, lamps; depth <= 10 m; wide "
+            "field of view",
             "room",
             fx_rel=0.5,
             fy_rel=0.5 * 640 / 192,
             eval_max_depth=10.0,
             camera_height=(1.1, 1.6),
-            speed=(0.06, 0.14),
+            speed=(0.10, 0.20),
             stop_prob=0.0,
             weathers=(("warm", 0.5), ("cool", 0.3), ("dim", 0.2)),
             real=True,

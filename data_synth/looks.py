@@ -1,23 +1,35 @@
 """Per-domain material palettes (linear-RGB albedo), the main carrier of the visual shift between domains.
 
 vkitti2 is saturated and clean (game look); kitti is the same city in muted, dirtier, higher-contrast
-materials; cityscapes has pastel plaster, cobbles and red paving; nyuv2 has wood, tiles, carpets, wallpaper
-and fabric; ddad has light concrete, dry soil and stucco. Each slot lists variants; scenes draw one per
-object.
+materials; cityscapes has pastel plaster, granite setts and red flags; nyuv2 has wood, tiles, carpets,
+wallpaper and fabric; ddad has light concrete, dry soil and stucco. Each slot lists variants; scenes draw one
+per object. ``road_overlay`` (one per ``road`` variant) is the road's structure overlay, a factor tile
+(``textures.OVERLAY_LANES``): its contrast sets how worn the road looks.
 """
 
 from __future__ import annotations
 
 from data_synth.textures import Material as M
 
+GREY = (0.5, 0.5, 0.5)  # overlays are factor tiles: 0.5 is neutral
+
 LOOKS: dict[str, dict[str, tuple[M, ...]]] = {
     "vkitti2": {
         "road": (
-            M("asphalt", 6.0, ((0.08, 0.085, 0.095), (0.045, 0.045, 0.05), (0.22, 0.22, 0.22)), 1.0, 0.25),
+            M("asphalt", 6.0, ((0.11, 0.115, 0.125), (0.06, 0.06, 0.066), (0.25, 0.25, 0.25)), 1.0, 0.25),
         ),
-        "sidewalk": (M("slabs", 3.2, ((0.45, 0.42, 0.38), (0.32, 0.3, 0.28), (0.16, 0.15, 0.14)), 1.0),),
-        "kerb": (M("concrete", 2.0, ((0.55, 0.55, 0.53), (0.42, 0.42, 0.4), (0.25, 0.25, 0.25))),),
-        "verge": (M("grass", 3.0, ((0.07, 0.24, 0.03), (0.2, 0.32, 0.05), (0.35, 0.4, 0.1)), 1.0, 0.3),),
+        "road_overlay": (M("roadwear", 25.6, (GREY,), 1.4, 0.0, seed=1),),
+        "sidewalk": (M("flags", 3.2, ((0.45, 0.42, 0.38), (0.32, 0.3, 0.28), (0.16, 0.15, 0.14)), 1.0),),
+        "kerb": (M("kerbstones", 2.0, ((0.55, 0.55, 0.53), (0.42, 0.42, 0.4), (0.2, 0.2, 0.2))),),
+        "verge": (
+            M(
+                "grass",
+                3.0,
+                ((0.07, 0.24, 0.03), (0.2, 0.32, 0.05), (0.35, 0.4, 0.1), (0.22, 0.16, 0.08)),
+                1.0,
+                0.3,
+            ),
+        ),
         "facade": (
             M(
                 "facade",
@@ -66,9 +78,18 @@ LOOKS: dict[str, dict[str, tuple[M, ...]]] = {
         "road": (
             M("asphalt", 5.0, ((0.13, 0.125, 0.12), (0.07, 0.068, 0.065), (0.3, 0.29, 0.27)), 1.5, 0.3),
         ),
-        "sidewalk": (M("paving", 2.4, ((0.33, 0.31, 0.28), (0.24, 0.23, 0.21), (0.12, 0.11, 0.1)), 1.3),),
-        "kerb": (M("concrete", 2.0, ((0.4, 0.39, 0.37), (0.28, 0.27, 0.26), (0.15, 0.15, 0.14)), 1.4),),
-        "verge": (M("grass", 3.0, ((0.09, 0.14, 0.04), (0.2, 0.2, 0.08), (0.3, 0.28, 0.15)), 1.4, 0.35),),
+        "road_overlay": (M("roadwear", 25.6, (GREY,), 1.2, 0.0, seed=2),),
+        "sidewalk": (M("flags", 2.4, ((0.33, 0.31, 0.28), (0.24, 0.23, 0.21), (0.12, 0.11, 0.1)), 1.3),),
+        "kerb": (M("kerbstones", 2.0, ((0.4, 0.39, 0.37), (0.28, 0.27, 0.26), (0.13, 0.13, 0.12)), 1.4),),
+        "verge": (
+            M(
+                "grass",
+                3.0,
+                ((0.09, 0.14, 0.04), (0.2, 0.2, 0.08), (0.3, 0.28, 0.15), (0.2, 0.16, 0.11)),
+                1.4,
+                0.35,
+            ),
+        ),
         "facade": (
             M(
                 "facade",
@@ -112,11 +133,15 @@ LOOKS: dict[str, dict[str, tuple[M, ...]]] = {
     },
     "cityscapes": {
         "road": (
-            M("cobble", 2.24, ((0.2, 0.19, 0.18), (0.34, 0.32, 0.3), (0.06, 0.06, 0.06)), 1.0, 0.25),
+            M("setts", 4.0, ((0.2, 0.19, 0.18), (0.34, 0.32, 0.3), (0.06, 0.06, 0.06)), 1.0, 0.25),
             M("asphalt", 6.0, ((0.1, 0.1, 0.1), (0.06, 0.06, 0.06), (0.25, 0.25, 0.25)), 1.2, 0.3, seed=3),
         ),
-        "sidewalk": (M("slabs", 2.0, ((0.36, 0.2, 0.15), (0.28, 0.14, 0.1), (0.2, 0.18, 0.16)), 1.2),),
-        "kerb": (M("concrete", 2.0, ((0.45, 0.45, 0.45), (0.35, 0.35, 0.35), (0.2, 0.2, 0.2))),),
+        "road_overlay": (  # one per road variant
+            M("roadwear", 25.6, (GREY,), 1.1, 0.0, seed=3),
+            M("roadwear", 25.6, (GREY,), 1.4, 0.0, seed=4),
+        ),
+        "sidewalk": (M("flags", 2.0, ((0.36, 0.2, 0.15), (0.28, 0.14, 0.1), (0.2, 0.18, 0.16)), 1.2),),
+        "kerb": (M("kerbstones", 2.0, ((0.45, 0.45, 0.45), (0.35, 0.35, 0.35), (0.18, 0.18, 0.18))),),
         "verge": (M("paving", 1.6, ((0.3, 0.3, 0.3), (0.2, 0.2, 0.2), (0.1, 0.1, 0.1)), 1.2, seed=2),),
         "facade": (
             M(
@@ -172,13 +197,21 @@ LOOKS: dict[str, dict[str, tuple[M, ...]]] = {
         "bonnet": (M("paint", 3.0, ((0.05, 0.07, 0.12), (0.02, 0.025, 0.04)), 1.2, 0.0, seed=9),),
     },
     "ddad": {
-        "road": (M("concrete", 4.0, ((0.32, 0.31, 0.29), (0.24, 0.23, 0.22), (0.15, 0.15, 0.14)), 1.3, 0.3),),
+        "road": (M("cement", 4.0, ((0.32, 0.31, 0.29), (0.24, 0.23, 0.22), (0.15, 0.15, 0.14)), 1.3, 0.3),),
+        "road_overlay": (M("laneslabs", 18.0, (GREY,), 1.0, 0.0, seed=5),),
         "shoulder": (
             M("asphalt", 5.0, ((0.12, 0.115, 0.11), (0.07, 0.07, 0.065), (0.3, 0.3, 0.28)), 1.3, 0.3),
         ),
         "verge": (
             M("soil", 4.0, ((0.45, 0.36, 0.2), (0.3, 0.25, 0.13), (0.18, 0.2, 0.08)), 1.2, 0.35),
-            M("grass", 4.0, ((0.2, 0.22, 0.08), (0.35, 0.3, 0.12), (0.45, 0.4, 0.2)), 1.2, 0.35, seed=4),
+            M(
+                "grass",
+                4.0,
+                ((0.2, 0.22, 0.08), (0.35, 0.3, 0.12), (0.45, 0.4, 0.2), (0.42, 0.33, 0.2)),
+                1.2,
+                0.35,
+                seed=4,
+            ),
         ),
         "facade": (
             M(

@@ -46,7 +46,7 @@ from data_synth.textures import Atlas, Material, macro_factor
 from minidepthcl.reference.camera import scale_intrinsics
 
 #: Bumped whenever output pixels can change; part of the cache key in manifests.
-GENERATOR_VERSION = "1.0.0"
+GENERATOR_VERSION = "1.1.0"
 
 SPLITS = ("train", "test")
 KEY = 0.2  # linear "middle grey" the first frame's log-average luminance is exposed to (x Lighting.exposure)
@@ -59,11 +59,13 @@ class Quality:
 
     The default k = 1 was chosen by measurement: with footprint-filtered textures, 2 x 2 and 3 x 3
     supersampling lowered the GT-warp photometric floor by only 7 % / 10 % (silhouettes) at 4 x / 9 x the cost
-    (README).
+    (README). The default footprint 1.25 (a box a quarter wider than the pixel) damps what a pixel-wide box
+    lets through above the sampling limit: at 48 x 160 it lowered the GT-warp error by 10-15 % for 5-8 % of
+    the identity error (README, signal ratio).
     """
 
     supersample: int = 1
-    footprint: float = 1.0
+    footprint: float = 1.25
 
     def __post_init__(self) -> None:
         if (
@@ -110,9 +112,10 @@ def _fog_colour(d_unit: np.ndarray, L: Lighting) -> np.ndarray:
     return sky(d_unit, replace(L, clouds=0.0), 1.0)
 
 
-@functools.lru_cache(maxsize=1)
+@functools.lru_cache(maxsize=8)
 def domain_atlas(domain: str, extra: tuple[Material, ...] = ()) -> Atlas:
-    """Atlas of every material of a domain's look (built once per process and domain: ~20 ms per material)."""
+    """Atlas of every material of a domain's look (built once per process and domain: ~20 ms per material,
+    ~70 MB; kept for up to 8 domains so that a process switching between domains does not rebuild them)."""
     mats = [m for slot in sorted(LOOKS[domain]) for m in LOOKS[domain][slot]]
     mats += [m for m in extra if m not in mats]
     return Atlas(list(dict.fromkeys(mats)))
@@ -125,6 +128,8 @@ class SceneTextures:
         used = list(scene.materials)
         if isinstance(scene.ground, StreetGround):
             used += [scene.ground.materials[z] for z in ZONES]
+            if scene.ground.overlay is not None:
+                used.append(scene.ground.overlay)
         elif scene.ground is not None:
             used.append(scene.ground)
         if scene.bonnet_material is not None:
@@ -137,6 +142,8 @@ class SceneTextures:
         self.room_keys = np.array([self.prim_keys[m] for m in scene.room_materials], np.int64)
         if isinstance(scene.ground, StreetGround):
             self.zone_keys = np.array([key[scene.ground.materials[z]] for z in ZONES], np.int64)
+            if scene.ground.overlay is not None:
+                self.overlay_key = key[scene.ground.overlay]
         elif scene.ground is not None:
             self.zone_keys = np.array([key[scene.ground]], np.int64)
         if scene.bonnet_material is not None:
@@ -222,6 +229,12 @@ def shade_samples(
     else:
         alb = np.stack([np.bincount(rr, rgb[:, ch], minlength=M) for ch in range(3)], -1).astype(np.float32)
     if street and len(gsel):
+        if "ov_u" in g:  # the road's structure overlay: a factor tile stored halved
+            ov = tex.atlas.box(
+                np.full(len(gsel), tex.overlay_key), g["ov_u"], g["ov_v"], g["ov_hu"], g["ov_hv"]
+            )
+            alb[gsel] *= 1 + g["ov_w"].astype(np.float32)[:, None] * (2 * ov - 1)
+        alb[gsel] *= g["factor"].astype(np.float32)[:, None]
         road_mean = float(tex.atlas.mean[tex.zone_keys[0]].mean())
         alb[gsel] = scene.ground.paint_over(alb[gsel], g["paint"], road_mean)
     amp = tex.macro[keys]

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from data_synth.textures import Material
+from data_synth.textures import OVERLAY_LANES, Material
 
 
 class Road:
@@ -79,6 +79,21 @@ def box_coverage(x: np.ndarray, h: np.ndarray, a: float, b: float) -> np.ndarray
     return np.clip((np.minimum(x + h, b) - np.maximum(x - h, a)) / (2 * h), 0.0, 1.0)
 
 
+def tent_coverage(x: np.ndarray, h: np.ndarray, a: float, b: float) -> np.ndarray:
+    """Fraction of ``[a, b]`` seen through a tent (triangle) filter of half-width ``sqrt(2) h`` centred at
+    ``x``: the same variance as the box ``[x - h, x + h]`` but much weaker side lobes, so that lines narrower
+    than a pixel (lane markings far away) alias less and resample better when warped."""
+    w = np.sqrt(2.0) * h
+
+    def ramp2(y):
+        return np.maximum(y, 0.0) ** 2 / 2
+
+    def g(y):  # second antiderivative of the indicator of [a, b]
+        return ramp2(y - a) - ramp2(y - b)
+
+    return np.clip((g(x + w) - 2 * g(x) + g(x - w)) / (w * w), 0.0, 1.0)
+
+
 def dash_coverage(x: np.ndarray, h: np.ndarray, period: float, on: float, phase: float = 0.0) -> np.ndarray:
     """Fraction of ``[x - h, x + h]`` covered by dashes ``[k period, k period + on)`` (box-filtered square
     wave)."""
@@ -104,6 +119,123 @@ class Crossing:
     length: float = 4.0
 
 
+#: Footprint length (m along the road) beyond which decals fade out.
+LOD = 2.0
+
+
+@dataclass
+class Decals:
+    """Rectangles on the ground in road coordinates (``lat0 < lat1``, ``al0 < al1``, metres), sorted by
+    ``al0``: ``value`` is an albedo factor (manhole covers, drain grates, trench repairs) or, where ``paint``,
+    ignored (painted arrows, stop lines: blended like lane markings). Filtered exactly with the footprint:
+    :func:`box_coverage` along the road times :func:`tent_coverage` across it."""
+
+    lat0: np.ndarray
+    lat1: np.ndarray
+    al0: np.ndarray
+    al1: np.ndarray
+    value: np.ndarray
+    paint: np.ndarray
+
+    @classmethod
+    def from_rows(cls, rows: list[tuple[float, float, float, float, float, bool]]) -> Decals:
+        a = np.array([r[:5] for r in rows], np.float64).reshape(-1, 5)
+        order = np.argsort(a[:, 2], kind="stable")
+        a = a[order]
+        paint = np.array([r[5] for r in rows], bool)[order] if rows else np.zeros(0, bool)
+        return cls(a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4], paint)
+
+    def __len__(self) -> int:
+        return len(self.lat0)
+
+    def apply(self, lat, along, hu, hv) -> tuple[np.ndarray, np.ndarray]:
+        """Per ground point: the albedo factor (product over decals) and the paint coverage (max).
+
+        Decals are small: seen through footprints longer than ``LOD`` metres along the road they fade out
+        (smoothly, over ``LOD`` to ``2 LOD``; a function of the footprint, like the box filter itself), which
+        bounds the search window of each decal.
+        """
+        M = len(lat)
+        factor, paint = np.ones(M), np.zeros(M)
+        if not len(self) or not M:
+            return factor, paint
+        near = np.flatnonzero(hv < 2 * LOD)
+        order = near[np.argsort(along[near], kind="stable")]
+        srt = along[order]
+        starts = np.searchsorted(srt, self.al0 - 2 * LOD)
+        counts = np.searchsorted(srt, self.al1 + 2 * LOD) - starts
+        if not counts.sum():
+            return factor, paint
+        dec = np.repeat(np.arange(len(self)), counts)  # (hit, decal) candidate pairs
+        first = np.repeat(np.cumsum(counts) - counts, counts)
+        hit = order[np.repeat(starts, counts) + np.arange(len(dec)) - first]
+        c = box_coverage(along[hit], hv[hit], self.al0[dec], self.al1[dec])
+        c *= tent_coverage(lat[hit], hu[hit], self.lat0[dec], self.lat1[dec])
+        c *= np.clip(2.0 - hv[hit] / LOD, 0.0, 1.0)
+        pt = self.paint[dec]
+        np.maximum.at(paint, hit[pt], c[pt])
+        logf = np.bincount(hit[~pt], np.log1p(c[~pt] * (self.value[dec[~pt]] - 1)), minlength=M)
+        return np.exp(logf), paint
+
+
+def street_decals(
+    rng: np.random.Generator,
+    s0: float,
+    s1: float,
+    lanes: int,
+    lane_width: float,
+    half_width: tuple[float, float],
+    crossings: tuple[Crossing, ...] = (),
+    manholes: float = 25.0,
+    drains: float = 20.0,
+    trenches: float = 70.0,
+    arrows: float = 60.0,
+) -> Decals:
+    """Ground detail of a street between arc lengths ``s0`` and ``s1``: manhole covers in the lanes, drain
+    grates at both kerbs, trench repairs across the road, painted arrows in the lanes and stop lines before
+    the crossings. The numbers are mean spacings in metres (0: none). Lane ``k`` of the camera's direction
+    spans lateral ``[k w, (k + 1) w]``, the oncoming lanes the negatives."""
+    rows: list[tuple[float, float, float, float, float, bool]] = []
+    hl, hr = half_width
+    w = lane_width
+
+    def spaced(mean: float):
+        s = s0 + rng.uniform(0, mean)
+        while mean > 0 and s < s1:
+            yield s
+            s += rng.uniform(0.4, 1.6) * mean
+
+    for s in spaced(manholes):  # iron cover in a concrete collar
+        lat = (int(rng.integers(-lanes, lanes)) + 0.5) * w + rng.uniform(-0.6, 0.6)
+        r = rng.uniform(0.3, 0.38)
+        rows.append(
+            (lat - r - 0.15, lat + r + 0.15, s - r - 0.15, s + r + 0.15, rng.uniform(1.1, 1.25), False)
+        )
+        rows.append((lat - r, lat + r, s - r, s + r, rng.uniform(0.35, 0.5), False))
+    for side, edge in ((-1, hl), (1, hr)):
+        for s in spaced(drains):  # grate at the kerb
+            lat = side * (edge - 0.3)
+            rows.append((lat - 0.28, lat + 0.28, s - 0.5, s + 0.5, 1.1, False))
+            rows.append((lat - 0.2, lat + 0.2, s - 0.4, s + 0.4, rng.uniform(0.25, 0.35), False))
+    for s in spaced(trenches):  # a trench cut across (part of) the road, refilled with darker asphalt
+        a, b = (-hl, hr) if rng.uniform() < 0.5 else sorted(rng.uniform(-hl, hr, 2))
+        length = rng.uniform(0.6, 1.6)
+        rows.append((a, max(b, a + 1.0), s, s + length, rng.uniform(0.6, 0.8), False))
+    for s in spaced(arrows):  # a painted arrow, head in the driving direction of its lane
+        k = int(rng.integers(-lanes, lanes))
+        c = (k + 0.5) * w
+        d = 1.0 if k >= 0 else -1.0
+        shaft = (s, s + 3.0) if d > 0 else (s + 1.2, s + 4.2)
+        rows.append((c - 0.08, c + 0.08, *shaft, 1.0, True))
+        for j, hw in enumerate((0.5, 0.34, 0.18)):
+            a0 = s + 3.0 + 0.3 * j if d > 0 else s + 1.2 - 0.3 * (j + 1)
+            rows.append((c - hw / 2, c + hw / 2, a0, a0 + 0.3, 1.0, True))
+    for cr in crossings:  # stop lines before the crossing in both directions
+        rows.append((0.0, lanes * w, cr.along - 2.4, cr.along - 2.0, 1.0, True))
+        rows.append((-lanes * w, 0.0, cr.along + cr.length + 2.0, cr.along + cr.length + 2.4, 1.0, True))
+    return Decals.from_rows(rows)
+
+
 ZONES = ("road", "kerb", "sidewalk", "verge")
 
 
@@ -119,13 +251,25 @@ class StreetGround:
     crossings: tuple[Crossing, ...] = ()
     kerb: float = 0.25
     paint: tuple[float, float, float] = (0.7, 0.7, 0.68)
+    #: structure overlay of the road zone (a factor tile, see ``textures.OVERLAY_LANES``): one tile cell
+    #: across is ``overlay_lane`` metres of road starting at lateral ``overlay_origin`` (mirrored about the
+    #: centreline with ``overlay_mirror``: both carriageways of a divided road), shifted ``overlay_shift``
+    #: metres along the road
+    overlay: Material | None = None
+    overlay_lane: float = 3.4
+    overlay_origin: float = 0.0
+    overlay_shift: float = 0.0
+    overlay_mirror: bool = False
+    decals: Decals | None = None
 
     def requests(self, p: np.ndarray, footprint) -> dict[str, np.ndarray]:
         """Texture requests for ground points ``p`` ``(M, 3)``: a hit may blend several zones at their edges.
 
         ``footprint(eu, ev) -> (hu, hv)`` gives the box half-widths (metres) along the road axes. Returns
         ``rows`` (hit index), ``zone`` (index into ``ZONES``), ``weight`` (per request) and, per hit, ``lat``,
-        ``along``, ``hu``, ``hv`` and ``paint`` (marking coverage, applied by :meth:`paint_over`).
+        ``along``, ``hu``, ``hv``, ``paint`` (marking coverage, applied by :meth:`paint_over`), ``factor``
+        (albedo factor of the decals) and, with an overlay, ``ov_u``, ``ov_v``, ``ov_hu``, ``ov_hv`` (its
+        coordinates and box half-widths, metres of the overlay tile) and ``ov_w`` (road-zone coverage).
         """
         lat, along, th = self.road.coords(p[:, 0].astype(np.float64), p[:, 2].astype(np.float64))
         c, s = np.cos(th).astype(np.float32), np.sin(th).astype(np.float32)
@@ -146,7 +290,7 @@ class StreetGround:
             weights.append(w[m])
         paint = np.zeros(len(p))
         for mk in self.markings:
-            lc = box_coverage(lat, hu64, mk.lateral - mk.width / 2, mk.lateral + mk.width / 2)
+            lc = tent_coverage(lat, hu64, mk.lateral - mk.width / 2, mk.lateral + mk.width / 2)
             if mk.period > 0:
                 lc = lc * dash_coverage(along, hv64, mk.period, mk.on)
             paint = np.maximum(paint, lc)
@@ -156,7 +300,22 @@ class StreetGround:
                 lat, hu64, -hl, hr
             )
             paint = np.maximum(paint, stripes * inside)
-        return {
+        out = {}
+        factor = np.ones(len(p))
+        if self.decals is not None:
+            factor, dpaint = self.decals.apply(lat, along, hu64, hv64)
+            paint = np.maximum(paint, dpaint)
+        if self.overlay is not None:
+            k = self.overlay.size / OVERLAY_LANES / self.overlay_lane
+            lo = np.abs(lat) if self.overlay_mirror else lat
+            out = {
+                "ov_u": (lo - self.overlay_origin) * k,
+                "ov_v": along + self.overlay_shift,
+                "ov_hu": hu64 * k,
+                "ov_hv": hv64,
+                "ov_w": road,
+            }
+        return out | {
             "rows": np.concatenate(rows),
             "zone": np.concatenate(zones),
             "weight": np.concatenate(weights),
@@ -165,12 +324,13 @@ class StreetGround:
             "hu": hu,
             "hv": hv,
             "paint": paint * road,
+            "factor": factor,
         }
 
     def paint_over(self, albedo: np.ndarray, paint: np.ndarray, road_mean: float) -> np.ndarray:
         """Blend the marking paint over ground albedo ``(M, 3)``; worn by the road texture (relative to the
         road material's constant mean ``road_mean``, so it stays a function of the point)."""
-        if not (self.markings or self.crossings):
+        if not (self.markings or self.crossings or self.decals):
             return albedo
         w = paint.astype(np.float32)[:, None]
         ref = max(road_mean, 1e-3)

@@ -8,7 +8,7 @@ import numpy as np
 from data_synth.domains import DomainSpec
 from data_synth.looks import LOOKS
 from data_synth.raycast import PrimBuilder
-from data_synth.road import Marking, Road, StreetGround
+from data_synth.road import Marking, Road, StreetGround, street_decals
 from data_synth.scene import MaterialTable, Motion, Scene, add_car
 from data_synth.sensor import SENSORS, sensor_state
 from data_synth.shading import outdoor_lighting, shadow_polygons
@@ -31,8 +31,22 @@ def _chain(pb, mt, road, m, s0, s1, lateral, half_w, height, seg=10.0, **kw):
         s += seg
 
 
+def _highway_decals(rng, s0: float, s1: float, lanes: int, lw: float):
+    """Arrows in the lanes of both carriageways (lanes start at the median) and dark tar repairs."""
+    d = street_decals(rng, s0, s1, lanes, lw, (0.0, 0.0), manholes=0, drains=0, trenches=90.0, arrows=120.0)
+    shift = np.where(d.paint, np.sign(d.lat0 + d.lat1) * MEDIAN, 0.0)  # arrows: onto the carriageways
+    d.lat0, d.lat1 = d.lat0 + shift, d.lat1 + shift
+    hw = MEDIAN + lanes * lw
+    trench = ~d.paint  # trench repairs across one carriageway
+    side = np.where(np.arange(len(d)) % 2 == 0, 1.0, -1.0)
+    d.lat0 = np.where(trench, np.where(side > 0, MEDIAN, -hw), d.lat0)
+    d.lat1 = np.where(trench, np.where(side > 0, hw, -MEDIAN), d.lat1)
+    return d
+
+
 def build_highway(spec: DomainSpec, rng: np.random.Generator, frames: int) -> Scene:
     look = LOOKS["ddad"]
+    detail = rng.spawn(1)[0]  # ground detail: its own stream, so the layout does not depend on it
     mt = MaterialTable()
     pb = PrimBuilder()
     weather = spec.weathers[int(rng.choice(len(spec.weathers), p=[w for _, w in spec.weathers]))][0]
@@ -69,6 +83,12 @@ def build_highway(spec: DomainSpec, rng: np.random.Generator, frames: int) -> Sc
         },
         tuple(marks),
         kerb=shoulder,
+        overlay=look["road_overlay"][0],
+        overlay_lane=lw,
+        overlay_origin=MEDIAN,
+        overlay_shift=float(detail.uniform(0, look["road_overlay"][0].size)),
+        overlay_mirror=True,
+        decals=_highway_decals(detail, float(s_cam[0]) - 20, float(s_cam[-1]) + 150, lanes, lw),
     )
 
     s0, s1 = -30.0, float(s_cam[-1]) + AHEAD

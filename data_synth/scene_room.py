@@ -1,10 +1,11 @@
-"""Indoor rooms (nyuv2): a textured box room with furniture along the walls and across the far part of the
-room (tables, chairs, columns, shelves, plants, lamps, rugs, pictures, doors), lit by ceiling lights. A
-handheld camera moves in a free zone near the back wall and looks across the room, so one image spans ~1-8 m
-of depth.
+"""Indoor rooms (nyuv2): a textured box room with furniture along the walls and in the room (tables, chairs,
+columns, shelves, plants, lamps, rugs, pictures, doors), lit by ceiling lights. A handheld camera walks from
+near the back wall into the room, forward or diagonally with a lateral sway, so one image spans ~1-8 m of
+depth and the motion is mostly translation along the view (a parallax signal a small network can learn).
 
-The camera zone keeps ``ZONE_MARGIN`` from the side and back walls; only things lower than the camera stand
-inside that margin, and the middle furniture keeps out of the zone, so the camera never enters an object.
+The walk is planned first (:func:`data_synth.trajectories.plan_walk`); every piece of furniture that would
+stand within ``CLEARANCE`` of the camera's path is left out (flat things, rugs, doors and pictures, excepted),
+so the camera never enters an object.
 """
 
 from __future__ import annotations
@@ -17,9 +18,10 @@ from data_synth.raycast import PrimBuilder, Room
 from data_synth.scene import MaterialTable, Scene
 from data_synth.sensor import SENSORS, sensor_state
 from data_synth.shading import indoor_lighting, shadow_polygons
-from data_synth.trajectories import handheld
+from data_synth.trajectories import handheld, plan_walk
 
-ZONE_MARGIN = 1.0
+#: Minimum horizontal distance (m) between the camera's path and any furniture footprint.
+CLEARANCE = 0.6
 
 
 def _pick(rng, items):
@@ -30,7 +32,7 @@ def build_room(spec: DomainSpec, rng: np.random.Generator, frames: int) -> Scene
     look = LOOKS["nyuv2"]
     mt = MaterialTable()
     pb = PrimBuilder()
-    W, D, H = rng.uniform(3.5, 6.5), rng.uniform(5.0, 8.0), rng.uniform(2.5, 3.0)
+    W, D, H = rng.uniform(4.0, 6.5), rng.uniform(7.0, 9.0), rng.uniform(2.5, 3.0)
     lo, hi = np.array([-W / 2, -H, -D / 2]), np.array([W / 2, 0.0, D / 2])
     room = Room(tuple(lo), tuple(hi))
     wall, accent = _pick(rng, look["wall"]), _pick(rng, look["wall"])
@@ -40,15 +42,14 @@ def build_room(spec: DomainSpec, rng: np.random.Generator, frames: int) -> Scene
     mood = spec.weathers[int(rng.choice(len(spec.weathers), p=[w for _, w in spec.weathers]))][0]
     lighting = indoor_lighting(mood, rng, lo, hi)
 
-    zone_lo = np.array([lo[0] + ZONE_MARGIN, lo[2] + ZONE_MARGIN])
-    zone_hi = np.array([hi[0] - ZONE_MARGIN, lo[2] + ZONE_MARGIN + min(2.0, D / 3)])
+    plan = plan_walk(rng, lo[[0, 2]], hi[[0, 2]], frames, spec.speed)
+    clear = _Clearance(plan.path(frames), CLEARANCE)
     for wall_i in range(4):
-        _furnish_wall(pb, mt, rng, look, wall_i, lo, hi, shallow=wall_i == 2)
-    _furnish_middle(pb, mt, rng, look, lo, hi, zone_hi[1] + 0.6)
+        _furnish_wall(pb, mt, rng, look, wall_i, lo, hi, clear)
+    _furnish_middle(pb, mt, rng, look, lo, hi, clear)
 
     height = rng.uniform(*spec.camera_height)
-    look_at = np.array([rng.uniform(lo[0] + 0.5, hi[0] - 0.5), hi[2]])
-    poses = handheld(zone_lo, zone_hi, frames, rng, spec.speed, height, look_at)
+    poses = handheld(plan, frames, rng, height)
     prims = pb.build()
     scene = Scene(
         spec.name,
@@ -69,23 +70,33 @@ def build_room(spec: DomainSpec, rng: np.random.Generator, frames: int) -> Scene
     return scene
 
 
-def _furnish_middle(pb, mt, rng, look, lo, hi, z_start):
-    """Rug, tables with chairs, columns, island shelves, plants and lamps beyond ``z_start`` (away from the
-    camera zone), placed without overlaps (rejection sampling on (x, z) footprints)."""
-    x0, x1, z1 = lo[0] + 0.8, hi[0] - 0.8, hi[2] - 0.9
-    if z1 - z_start < 0.8 or x1 - x0 < 0.8:
-        return
+class _Clearance:
+    """Is an axis-aligned (x, z) footprint at least ``margin`` from every point of the camera's path?"""
+
+    def __init__(self, path: np.ndarray, margin: float):
+        self.path, self.margin = path, margin
+
+    def __call__(self, x0: float, x1: float, z0: float, z1: float) -> bool:
+        dx = np.maximum(np.maximum(x0 - self.path[:, 0], self.path[:, 0] - x1), 0.0)
+        dz = np.maximum(np.maximum(z0 - self.path[:, 1], self.path[:, 1] - z1), 0.0)
+        return bool((np.hypot(dx, dz) > self.margin).all())
+
+
+def _furnish_middle(pb, mt, rng, look, lo, hi, clear):
+    """Rug, tables with chairs, columns, island shelves, plants and lamps in the room, away from the camera's
+    path, placed without overlaps (rejection sampling on (x, z) footprints)."""
+    x0, x1, z_start, z1 = lo[0] + 0.8, hi[0] - 0.8, lo[2] + 0.8, hi[2] - 0.9
     if rng.uniform() < 0.7:
         rw, rd = rng.uniform(1.2, min(2.6, x1 - x0 + 1)), rng.uniform(1.0, 2.0)
         pb.box(
-            (rng.uniform(x0, x1), -0.005, rng.uniform(z_start, z1)),
+            (rng.uniform(x0, x1), -0.005, rng.uniform(z_start + 1.5, z1)),
             (rw / 2, 0.005, rd / 2),
             rng.uniform(-0.3, 0.3),
             material=mt(_pick(rng, look["rug"])),
             casts_shadow=False,
         )
     placed: list[tuple[float, float, float, float]] = []
-    for _ in range(int(rng.integers(2, 6))):
+    for _ in range(int(rng.integers(3, 8))):
         kind = rng.choice(
             ["table", "column", "island", "plant", "lamp", "armchair", "boxes"],
             p=[0.3, 0.12, 0.14, 0.12, 0.1, 0.12, 0.1],
@@ -101,12 +112,10 @@ def _furnish_middle(pb, mt, rng, look, lo, hi, z_start):
         }[kind]
         pad = 0.45 if kind == "table" else 0.1  # chairs around tables
         for _try in range(12):
-            cx, cz = (
-                rng.uniform(x0 + hw, x1 - hw),
-                rng.uniform(z_start + hd, z1 - hd) if z1 - hd > z_start + hd else z1,
-            )
+            cx, cz = rng.uniform(x0 + hw, x1 - hw), rng.uniform(z_start + hd, z1 - hd)
             box = (cx - hw - pad, cx + hw + pad, cz - hd - pad, cz + hd + pad)
-            if all(box[1] < b[0] or box[0] > b[1] or box[3] < b[2] or box[2] > b[3] for b in placed):
+            free = all(box[1] < b[0] or box[0] > b[1] or box[3] < b[2] or box[2] > b[3] for b in placed)
+            if free and clear(*box):
                 break
         else:
             continue
@@ -190,8 +199,8 @@ def _wall_frame(wall_i: int, lo: np.ndarray, hi: np.ndarray):
     return hi[0] - lo[0], (lambda a, o: (lo[0] + a, z + sgn * o)), np.pi / 2
 
 
-def _furnish_wall(pb, mt, rng, look, wall_i, lo, hi, shallow=False):
-    """Furniture along wall ``wall_i``; ``shallow``: nothing deeper than the camera zone's margin allows."""
+def _furnish_wall(pb, mt, rng, look, wall_i, lo, hi, clear):
+    """Furniture along wall ``wall_i``; a piece that would stand near the camera's path becomes a gap."""
     length, at, yaw = _wall_frame(wall_i, lo, hi)
     H = -lo[1]
     a = rng.uniform(0.1, 0.6)
@@ -200,8 +209,6 @@ def _furnish_wall(pb, mt, rng, look, wall_i, lo, hi, shallow=False):
             ["shelf", "cabinet", "sofa", "desk", "door", "plant", "lamp", "gap"],
             p=[0.2, 0.17, 0.12, 0.12, 0.09, 0.1, 0.08, 0.12],
         )
-        if shallow and kind in ("sofa", "plant", "lamp"):
-            kind = "cabinet"
         w = {
             "shelf": rng.uniform(0.8, 1.8),
             "cabinet": rng.uniform(0.6, 1.6),
@@ -215,6 +222,11 @@ def _furnish_wall(pb, mt, rng, look, wall_i, lo, hi, shallow=False):
         if a + w > length - 0.1:
             break
         mid = a + w / 2
+        depth = {"shelf": 0.45, "cabinet": 0.6, "sofa": 0.95, "desk": 0.75, "plant": 0.8, "lamp": 0.5}
+        if kind in depth:
+            (xa, za), (xb, zb) = at(a, 0.0), at(a + w, depth[kind])
+            if not clear(min(xa, xb), max(xa, xb), min(za, zb), max(za, zb)):
+                kind = "gap"
         if kind == "shelf":
             d, h = rng.uniform(0.3, 0.45), rng.uniform(1.6, min(2.2, H - 0.2))
             x, z = at(mid, d / 2)

@@ -15,7 +15,7 @@ import numpy as np
 from data_synth.domains import DomainSpec
 from data_synth.looks import LOOKS
 from data_synth.raycast import Bonnet, PrimBuilder
-from data_synth.road import Crossing, Marking, Road, StreetGround
+from data_synth.road import Crossing, Marking, Road, StreetGround, street_decals
 from data_synth.scene import MaterialTable, Motion, Scene, add_car
 from data_synth.sensor import SENSORS, sensor_state
 from data_synth.shading import outdoor_lighting, shadow_polygons
@@ -115,6 +115,7 @@ def _pick(rng: np.random.Generator, items: tuple):
 def build_street(spec: DomainSpec, rng: np.random.Generator, frames: int) -> Scene:
     style = STYLES[spec.name]
     look = LOOKS[spec.name]
+    detail = rng.spawn(1)[0]  # ground detail: its own stream, so the layout does not depend on it
     mt = MaterialTable()
     pb = PrimBuilder()
     weather = spec.weathers[int(rng.choice(len(spec.weathers), p=[w for _, w in spec.weathers]))][0]
@@ -139,13 +140,19 @@ def build_street(spec: DomainSpec, rng: np.random.Generator, frames: int) -> Sce
         markings += [Marking(k * lw, 0.12, 9.0, 3.0), Marking(-k * lw, 0.12, 9.0, 3.0)]
     markings += [Marking(-lanes * lw, 0.15), Marking(lanes * lw, 0.15)]
     crossings = tuple(Crossing(rng.uniform(15, 70)) for _ in range(int(rng.uniform() < style.crossing_prob)))
+    zones = {k: _pick(rng, look[k]) for k in ("road", "kerb", "sidewalk", "verge")}
+    overlay = look["road_overlay"][look["road"].index(zones["road"])]
     ground = StreetGround(
         road,
         half,
         side_w,
-        {k: _pick(rng, look[k]) for k in ("road", "kerb", "sidewalk", "verge")},
+        zones,
         tuple(markings),
         crossings,
+        overlay=overlay,
+        overlay_lane=lw,
+        overlay_shift=float(detail.uniform(0, overlay.size)),
+        decals=street_decals(detail, float(s_cam[0]) - 20, float(s_cam[-1]) + 90, lanes, lw, half, crossings),
     )
 
     s0, s1 = -30.0, float(s_cam[-1]) + AHEAD

@@ -15,6 +15,7 @@ bilinear interpolation.
 from __future__ import annotations
 
 import functools
+import itertools
 import zlib
 from dataclasses import dataclass
 
@@ -69,6 +70,14 @@ def fft_noise(
     img = np.fft.irfft2(spec, s=(n, n))
     img -= img.mean()
     return (img / max(float(img.std()), 1e-12)).astype(np.float32)
+
+
+def _noise1d(rng: np.random.Generator, n: int, fmax: float) -> np.ndarray:
+    """Periodic 1-D noise of ``n`` samples, flat spectrum up to ``fmax`` cycles, zero mean, unit std."""
+    k = np.arange(n // 2 + 1)
+    spec = (rng.standard_normal(len(k)) + 1j * rng.standard_normal(len(k))) * ((k >= 1) & (k <= fmax))
+    x = np.fft.irfft(spec, n)
+    return ((x - x.mean()) / max(float(x.std()), 1e-12)).astype(np.float32)
 
 
 def _cells(n: int, nx: int, ny: int, stagger: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -198,12 +207,17 @@ def _gen_panel(rng, n, m):
 
 
 def _gen_grass(rng, n, m):
+    """Grass with clumps and, where ``len(m.colours) > 3``, bare dirt patches of the fourth colour."""
     c0, c1, c2 = m.colours[:3]
     img = _lerp(_rgb(c0, (n, n)), c1, np.clip(0.5 + 0.4 * fft_noise(rng, n, 3.0, 1, 12) * m.contrast, 0, 1))
     img *= (1 + m.contrast * (0.25 * fft_noise(rng, n, 0.5, 40) + 0.12 * fft_noise(rng, n, 2, 4, 40)))[
         ..., None
     ]
-    return _lerp(img, c2, np.clip(fft_noise(rng, n, 0.5, 40) - 1.5, 0, 1))
+    img = _lerp(img, c2, np.clip(fft_noise(rng, n, 0.5, 40) - 1.5, 0, 1))
+    if len(m.colours) > 3:  # worn, bare patches at 0.3-1.5 m
+        dirt = np.clip((fft_noise(rng, n, 2.5, 2, 12) - 0.7) * 2.5, 0, 1)
+        img = _lerp(img, m.colours[3], dirt * (1 + 0.2 * fft_noise(rng, n, 1.0, 16)))
+    return img
 
 
 def _gen_foliage(rng, n, m):
@@ -367,6 +381,267 @@ def _gen_soil(rng, n, m):
     return _lerp(img, c2, np.clip(fft_noise(rng, n, 2.0, 4, 48) - 1.0, 0, 1))
 
 
+# --------------------------------------------------------------------------- road structure (0.3 - 5 m)
+# At 48 x 160 a road pixel at 5-15 m covers 0.3-2 m along the road: grain is (correctly) filtered away, so
+# the road needs structure at the metre scale to carry a photometric signal under forward motion. Overlay
+# tiles are multiplicative *factors* (stored halved, so that a tile value v means x 2 v; neutral 0.5) in
+# road coordinates: columns = lateral, 4 lane-wide cells per tile (the street maps its lane width onto a
+# cell), rows = along the road. Features with transverse extent matter most: under straight forward motion
+# a longitudinal line slides along itself (it points at the focus of expansion) and shows no change.
+
+#: Lateral cells (lanes) per overlay tile.
+OVERLAY_LANES = 4
+
+
+def _stamp(f: np.ndarray, x0: float, x1: float, y0: float, y1: float, fn, value: float) -> None:
+    """Multiply the periodic factor tile ``f`` by ``1 + c (value - 1)`` where ``c = fn(X, Y)`` in [0, 1] is a
+    coverage evaluated on unwrapped texel-centre coordinates of the window ``[x0, x1] x [y0, y1]``."""
+    n = f.shape[0]
+    xs = np.arange(int(np.floor(x0)) - 2, int(np.ceil(x1)) + 3)
+    ys = np.arange(int(np.floor(y0)) - 2, int(np.ceil(y1)) + 3)
+    xs, ys = xs[:n], ys[:n]
+    X, Y = np.meshgrid(xs + 0.5, ys + 0.5)
+    c = np.clip(fn(X, Y), 0.0, 1.0).astype(np.float32)
+    iy, ix = np.ix_(ys % n, xs % n)
+    f[iy, ix] *= 1 + c * (value - 1)
+
+
+def _rect_fn(x0, y0, x1, y1, soft=0.8):
+    """Coverage of an axis-aligned rectangle with ~1 texel soft edges."""
+
+    def fn(X, Y):
+        d = np.maximum(np.maximum(x0 - X, X - x1), np.maximum(y0 - Y, Y - y1))
+        return 0.5 - d / soft
+
+    return fn
+
+
+def _ring_fn(x0, y0, x1, y1, width):
+    """Coverage of the border (``width`` texels) of an axis-aligned rectangle: seams around a patch."""
+
+    def fn(X, Y):
+        d = np.maximum(np.maximum(x0 - X, X - x1), np.maximum(y0 - Y, Y - y1))
+        return np.clip(0.5 + (width / 2 - np.abs(d)) / 0.8, 0, 1)
+
+    return fn
+
+
+def _polyline_fn(pts: np.ndarray, width: float):
+    """Coverage of a polyline of ``width`` texels (a crack, a seam)."""
+
+    def fn(X, Y):
+        dmin = np.full(X.shape, np.inf, np.float32)
+        for a, b in itertools.pairwise(pts):
+            ab = b - a
+            t = np.clip(((X - a[0]) * ab[0] + (Y - a[1]) * ab[1]) / max(float(ab @ ab), 1e-9), 0, 1)
+            dmin = np.minimum(dmin, np.hypot(X - a[0] - t * ab[0], Y - a[1] - t * ab[1]))
+        return 0.5 + (width / 2 - dmin) / 0.8
+
+    return fn
+
+
+def _blob_fn(cx, cy, rx, ry, rng):
+    """Coverage of an irregular stain: an ellipse with a wobbly edge."""
+    k = rng.uniform(0, 2 * np.pi, 3)
+
+    def fn(X, Y):
+        a = np.arctan2((Y - cy) / ry, (X - cx) / rx)
+        r = np.hypot((X - cx) / rx, (Y - cy) / ry)
+        edge = 1 + 0.18 * np.sin(3 * a + k[0]) + 0.1 * np.sin(5 * a + k[1])
+        return (edge - r) * min(rx, ry) / 0.8
+
+    return fn
+
+
+def _crack(rng, start: np.ndarray, direction: float, length: float, steps: int = 5) -> np.ndarray:
+    """A wandering polyline of ``length`` texels from ``start`` along ``direction`` (radians)."""
+    pts = [start]
+    for _ in range(steps):
+        direction += rng.normal(0, 0.35)
+        pts.append(pts[-1] + length / steps * np.array([np.cos(direction), np.sin(direction)]))
+    return np.array(pts)
+
+
+def _overlay_out(f: np.ndarray, contrast: float) -> np.ndarray:
+    f = 1 + contrast * (f / f.mean() - 1)
+    return np.repeat((np.clip(f, 0.2, 1.9) / 2)[..., None], 3, axis=-1).astype(np.float32)
+
+
+def _gen_roadwear(rng, n, m):
+    """Asphalt structure overlay: repair patches (darker fresh or lighter worn asphalt, sealed seams around
+    them), transverse and wandering sealed cracks, oil stains in the lane centres, resurfacing bands and
+    polished wheel paths. ``m.size`` metres along the tile; ``m.contrast`` scales every factor."""
+    lane = n / OVERLAY_LANES
+    ay = n / m.size  # texels per metre along
+    ax = lane / 3.4  # texels per metre across (a nominal 3.4 m lane)
+    f = np.ones((n, n), np.float32)
+    Y = (np.arange(n) + 0.5)[:, None]
+    X = (np.arange(n) + 0.5)[None, :]
+    # resurfacing passes / ageing: transverse bands 1-6 m long, and a lane-to-lane tone change
+    f *= 1 + 0.07 * fft_noise(rng, n, 2.0, 2, 24, stretch=(8.0, 1.0))
+    # mottling at 0.3-3 m (ravelled, tar-rich, stained, dried wet spots): blotchy, sharp-edged
+    f *= 1 + 0.35 * np.tanh(1.5 * fft_noise(rng, n, 2.0, 8, 96))
+    lane_tone = rng.normal(0, 0.05, OVERLAY_LANES).astype(np.float32)
+    f *= 1 + lane_tone[np.minimum((X // lane).astype(int), OVERLAY_LANES - 1)] * np.ones_like(Y)
+    # polished wheel paths (lighter) and the darker oil strip between them
+    cell = np.mod(X / lane, 1.0)
+    f *= 1 + 0.05 * np.exp(-(((np.abs(cell - 0.5) - 0.25) / 0.07) ** 2)) * np.ones_like(Y)
+    f *= 1 - 0.05 * np.exp(-(((cell - 0.5) / 0.06) ** 2)) * np.ones_like(Y)
+    # repair patches: rectangles, half of them a whole lane (or two) wide, with a dark sealed seam
+    for _ in range(int(rng.integers(7, 12))):
+        h = rng.uniform(1.0, 6.0) * ay
+        y0 = rng.uniform(0, n)
+        if rng.uniform() < 0.5:
+            k0 = int(rng.integers(OVERLAY_LANES))
+            x0, x1 = k0 * lane + 1, (k0 + int(rng.integers(1, 3))) * lane - 1
+        else:
+            w = rng.uniform(0.8, 2.5) * ax
+            x0 = rng.uniform(0, n)
+            x1 = x0 + w
+        v = rng.uniform(0.62, 0.82) if rng.uniform() < 0.6 else rng.uniform(1.12, 1.3)
+        _stamp(f, x0, x1, y0, y0 + h, _rect_fn(x0, y0, x1, y0 + h), v)
+        _stamp(f, x0, x1, y0, y0 + h, _ring_fn(x0, y0, x1, y0 + h, 1.2), 0.55)
+    # transverse sealed cracks (thermal cracking), every 2-6 m, part or all of a lane
+    y = rng.uniform(0, 3) * ay
+    while y < n:
+        x0 = rng.uniform(0, n)
+        length = rng.uniform(0.6, 1.0) * lane * rng.choice([1, 1, 2])
+        pts = _crack(rng, np.array([x0, y]), rng.normal(0, 0.12), length, 4)
+        _stamp(
+            f, pts[:, 0].min(), pts[:, 0].max(), pts[:, 1].min(), pts[:, 1].max(), _polyline_fn(pts, 1.3), 0.5
+        )
+        y += rng.uniform(2.0, 6.0) * ay
+    # wandering longitudinal / oblique cracks
+    for _ in range(int(rng.integers(4, 8))):
+        start = rng.uniform(0, n, 2)
+        pts = _crack(rng, start, np.pi / 2 + rng.normal(0, 0.6), rng.uniform(2, 6) * ay, 6)
+        _stamp(
+            f, pts[:, 0].min(), pts[:, 0].max(), pts[:, 1].min(), pts[:, 1].max(), _polyline_fn(pts, 1.0), 0.6
+        )
+    # oil stains along the lane centres
+    for k in range(OVERLAY_LANES):
+        y = rng.uniform(0, 4) * ay
+        while y < n:
+            rx, ry = rng.uniform(0.2, 0.5) * ax, rng.uniform(0.3, 1.0) * ay
+            cx = (k + 0.5 + rng.normal(0, 0.05)) * lane
+            _stamp(
+                f,
+                cx - 1.4 * rx,
+                cx + 1.4 * rx,
+                y - 1.4 * ry,
+                y + 1.4 * ry,
+                _blob_fn(cx, y, rx, ry, rng),
+                0.72,
+            )
+            y += rng.uniform(2.5, 8.0) * ay
+    return _overlay_out(f, m.contrast)
+
+
+def _gen_laneslabs(rng, n, m):
+    """Concrete carriageway overlay: one slab per lane and ``m.size / 4`` metres, each of its own tone (some
+    replaced, much lighter or darker), dark sealed joints between slabs and lanes, darker tyre tracks,
+    mottling, cracked slabs and asphalt-patched corners."""
+    lane = n / OVERLAY_LANES
+    ny = OVERLAY_LANES  # slabs along the tile
+    sl = n / ny
+    f = np.ones((n, n), np.float32)
+    Y = (np.arange(n) + 0.5)[:, None]
+    X = (np.arange(n) + 0.5)[None, :]
+    tone = rng.normal(0, 0.1, (ny, OVERLAY_LANES))
+    tone += np.where(rng.uniform(size=tone.shape) < 0.2, rng.choice([-0.25, 0.2], tone.shape), 0.0)
+    iy = np.minimum((Y // sl).astype(int), ny - 1)
+    ix = np.minimum((X // lane).astype(int), OVERLAY_LANES - 1)
+    f *= 1 + tone.astype(np.float32)[iy, ix]
+    f *= 1 + 0.18 * np.tanh(1.5 * fft_noise(rng, n, 2.0, 6, 64))
+    cell = np.mod(X / lane, 1.0)
+    f *= 1 - 0.12 * np.exp(-(((np.abs(cell - 0.5) - 0.25) / 0.08) ** 2)) * np.ones_like(Y)
+    dy = np.abs(np.mod(Y, sl) - sl / 2)  # distance to the slab centre line, joints at sl / 2
+    dx = np.abs(np.mod(X, lane) - lane / 2)
+    f *= 1 - 0.55 * np.clip(0.5 + (0.8 - (sl / 2 - dy)) / 0.8, 0, 1)
+    f *= 1 - 0.45 * np.clip(0.5 + (0.7 - (lane / 2 - dx)) / 0.8, 0, 1)
+    for _ in range(int(rng.integers(3, 6))):  # cracked slabs: a diagonal or mid-slab crack
+        j, k = int(rng.integers(ny)), int(rng.integers(OVERLAY_LANES))
+        a = np.array([k * lane + rng.uniform(0.1, 0.4) * lane, j * sl + rng.uniform(0.1, 0.9) * sl])
+        pts = _crack(rng, a, rng.uniform(-0.6, 0.6), rng.uniform(0.5, 0.9) * lane, 4)
+        _stamp(
+            f, pts[:, 0].min(), pts[:, 0].max(), pts[:, 1].min(), pts[:, 1].max(), _polyline_fn(pts, 1.2), 0.5
+        )
+    for _ in range(int(rng.integers(1, 4))):  # asphalt-patched slab corners
+        j, k = int(rng.integers(ny)), int(rng.integers(OVERLAY_LANES))
+        x0, y0 = k * lane + 1, j * sl + 1
+        x1, y1 = x0 + rng.uniform(0.3, 0.9) * lane, y0 + rng.uniform(0.2, 0.6) * sl
+        _stamp(f, x0, x1, y0, y1, _rect_fn(x0, y0, x1, y1), 0.4)
+    return _overlay_out(f, m.contrast)
+
+
+def _gen_flags(rng, n, m, nx=4, ny=4, grout=0.05):
+    """Sidewalk flags of ``m.size / nx`` metres: strong per-slab tone, dark joints, a few stained, patched or
+    cracked slabs."""
+    c0, c1, c2 = m.colours[:3]
+    cid, fx, fy = _cells(n, nx, ny, 0.0)
+    per = rng.uniform(-1, 1, nx * ny).astype(np.float32)
+    img = _lerp(_rgb(c0, (n, n)), c1, np.clip(0.5 + 0.5 * per[cid] * m.contrast, 0, 1))
+    img *= (1 + 0.06 * m.contrast * fft_noise(rng, n, 1.0, 16) + 0.1 * fft_noise(rng, n, 2.5, 1, 12))[
+        ..., None
+    ]
+    f = np.ones((n, n), np.float32)
+    cw, ch = n / nx, n / ny
+    for _ in range(int(rng.integers(2, 5))):
+        cx, cy = rng.uniform(0, n, 2)
+        rx, ry = rng.uniform(0.15, 0.4) * cw, rng.uniform(0.15, 0.4) * ch
+        _stamp(
+            f, cx - 1.4 * rx, cx + 1.4 * rx, cy - 1.4 * ry, cy + 1.4 * ry, _blob_fn(cx, cy, rx, ry, rng), 0.7
+        )
+    for _ in range(int(rng.integers(1, 3))):
+        k = int(rng.integers(nx * ny))
+        a = np.array([(k % nx + rng.uniform(0.1, 0.3)) * cw, (k // nx + rng.uniform(0.2, 0.8)) * ch])
+        pts = _crack(rng, a, rng.uniform(-0.5, 0.5), 0.8 * cw, 3)
+        _stamp(
+            f, pts[:, 0].min(), pts[:, 0].max(), pts[:, 1].min(), pts[:, 1].max(), _polyline_fn(pts, 1.0), 0.6
+        )
+    img *= f[..., None]
+    return _lerp(img, c2, _edge(fx, fy, grout, grout * nx / ny))
+
+
+def _gen_kerbstones(rng, n, m, ny=2):
+    """Kerb stones of ``m.size / ny`` metres along the kerb (tile rows), each of its own tone, with dark
+    joints across; no joint along, so that a narrow kerb strip shows no false seam."""
+    c0, c1, c2 = m.colours[:3]
+    t = (np.arange(n) + 0.5) / n * ny
+    stone = np.minimum(t.astype(int), ny - 1)
+    per = rng.uniform(-1, 1, ny).astype(np.float32)[stone][:, None] * np.ones((1, n), np.float32)
+    img = _lerp(_rgb(c0, (n, n)), c1, np.clip(0.5 + 0.5 * per * m.contrast, 0, 1))
+    img *= (1 + 0.08 * m.contrast * fft_noise(rng, n, 1.0, 16) + 0.06 * fft_noise(rng, n, 2.5, 1, 16))[
+        ..., None
+    ]
+    fy = np.mod(t, 1.0)[:, None] * np.ones((1, n), np.float32)
+    joint = np.clip(1.5 - np.minimum(fy, 1 - fy) / 0.015, 0, 1)
+    return _lerp(img, c2, joint)
+
+
+def _gen_cement(rng, n, m):
+    """Jointless concrete (the joints of a concrete carriageway come from its lane-aligned overlay)."""
+    c0, c1, c2 = m.colours[:3]
+    img = _lerp(_rgb(c0, (n, n)), c1, np.clip(0.5 + 0.35 * fft_noise(rng, n, 2.5, 1, 32) * m.contrast, 0, 1))
+    img *= (1 + 0.1 * m.contrast * fft_noise(rng, n, 0.8, 24))[..., None]
+    return _lerp(img, c2, np.clip(fft_noise(rng, n, 2.0, 2, 24, stretch=(1, 6)) - 1.6, 0, 1) * 0.5)
+
+
+def _gen_setts(rng, n, m, nx=16, ny=20):
+    """Granite setts in courses across the road: per-stone tone, course-to-course banding (groups of
+    courses laid from different batches, sunken or replaced areas) at the metre scale, dark joints."""
+    c0, c1, c2 = m.colours[:3]
+    cid, fx, fy = _cells(n, nx, ny, 0.5)
+    per = rng.uniform(0, 1, nx * ny).astype(np.float32)[cid]
+    course = _noise1d(rng, ny, ny / 3)  # smooth per-course tone
+    row = np.minimum(((np.arange(n) + 0.5) / n * ny).astype(int), ny - 1)
+    band = np.clip(0.5 + 0.35 * course[row], 0, 1)[:, None] * np.ones((1, n), np.float32)
+    img = _lerp(_rgb(c0, (n, n)), c1, np.clip(0.6 * per + 0.6 * band - 0.1, 0, 1) * m.contrast)
+    dome = 1 - 0.8 * ((fx - 0.5) ** 2 + (fy - 0.5) ** 2)
+    img *= (dome * (1 + 0.1 * fft_noise(rng, n, 1.0, 20)))[..., None]
+    return _lerp(img, c2, _edge(fx, fy, 0.09, 0.09))
+
+
 def _gen_clouds(rng, n, m):
     c0, c1 = m.colours[:2]
     c = fft_noise(rng, n, 3.5, 1, 32)
@@ -399,6 +674,12 @@ GENERATORS = {
     "books": _gen_books,
     "soil": _gen_soil,
     "clouds": _gen_clouds,
+    "roadwear": _gen_roadwear,
+    "laneslabs": _gen_laneslabs,
+    "flags": _gen_flags,
+    "cement": _gen_cement,
+    "kerbstones": _gen_kerbstones,
+    "setts": _gen_setts,
 }
 
 

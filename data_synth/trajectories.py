@@ -5,11 +5,14 @@ sometimes, a stop (several consecutive frames with *exactly* zero motion: automa
 (heading, pitch, roll, lateral drift, suspension) is a function of the distance travelled, so a stopped car
 keeps an identical pose.
 
-Handheld: constant-speed motion along a smooth Lissajous path inside the room's free area, a slow yaw sweep,
-looking slightly down, plus small frame-to-frame jitter.
+Handheld: a walk into the room at constant speed, mostly forward or diagonal with a lateral sway, looking
+roughly where it goes with a slow yaw sway, slightly down, plus small frame-to-frame shake (so that the
+translation, not the rotation, dominates the image motion: parallax is what depth is learned from).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -86,42 +89,100 @@ def driving(
     return poses, s
 
 
-def handheld(
-    free_lo: np.ndarray,
-    free_hi: np.ndarray,
-    frames: int,
+@dataclass(frozen=True)
+class WalkPlan:
+    """A handheld walk into a room: start ``(x, z)``, walking direction ``heading`` (yaw, radians, 0 = +z),
+    ``speed`` m/frame, lateral sway (``sway`` m amplitude, ``sway_length`` m wavelength, ``sway_phase``)."""
+
+    start: np.ndarray
+    heading: float
+    speed: float
+    sway: float
+    sway_length: float
+    sway_phase: float
+
+    def centre(self, s: np.ndarray) -> np.ndarray:
+        """``(len(s), 2)`` camera ``(x, z)`` after walking ``s`` metres (before jitter)."""
+        fwd = np.array([np.sin(self.heading), np.cos(self.heading)])
+        side = np.array([np.cos(self.heading), -np.sin(self.heading)])
+        lat = self.sway * np.sin(2 * np.pi * s / self.sway_length + self.sway_phase)
+        return self.start + s[:, None] * fwd + lat[:, None] * side
+
+    def path(self, frames: int, step: float = 0.05) -> np.ndarray:
+        """Points every ``step`` metres along the whole walk of ``frames`` frames, ``(N, 2)``."""
+        length = self.speed * max(frames - 1, 0)
+        return self.centre(np.linspace(0.0, length, max(int(np.ceil(length / step)) + 1, 2)))
+
+
+def plan_walk(
     rng: np.random.Generator,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    frames: int,
     speed: tuple[float, float],
-    height: float,
-    look_at: np.ndarray,
-) -> np.ndarray:
-    """Poses ``(T, 4, 4)`` of a handheld camera moving in the rectangle ``[free_lo, free_hi]`` of the (x, z)
-    plane."""
-    c = (free_lo + free_hi) / 2
-    a = (free_hi - free_lo) / 2 * rng.uniform(0.4, 1.0, 2)
-    w = np.array([1.0, rng.uniform(0.5, 1.7)])
-    ph = rng.uniform(0, 2 * np.pi, 2)
-    tau = np.linspace(0, 2 * np.pi * rng.uniform(0.6, 1.5), 4000)
-    path = c + a * np.sin(w * tau[:, None] + ph)
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    wall_margin: float = 1.0,
+    end_margin: float = 2.2,
+) -> WalkPlan:
+    """A walk from near the back wall (``lo[1]``, the z- wall of the room ``[lo, hi]`` in (x, z)) towards the
+    far wall, mostly forward or diagonal (within 30 degrees of +z), keeping ``wall_margin`` from the side
+    walls and stopping ``end_margin`` before the far wall (a long sequence in a short room walks slower)."""
+    z0 = lo[1] + rng.uniform(0.8, 1.1)
     v = rng.uniform(*speed)
-    target = np.minimum(np.arange(frames) * v, arc[-1] - 1e-9)
-    xz = np.stack([np.interp(target, arc, path[:, 0]), np.interp(target, arc, path[:, 1])], -1)
-    t = np.arange(frames)
-    start_dir = look_at - xz[0]
-    yaw0 = np.arctan2(start_dir[0], start_dir[1]) + rng.uniform(-0.6, 0.6)
-    yaw = yaw0 + np.radians(rng.uniform(15, 40)) * np.sin(
-        2 * np.pi * t / rng.uniform(50, 110) + rng.uniform(0, 6.3)
+    heading = rng.uniform(-np.radians(30), np.radians(30))
+    sway = rng.uniform(0.03, 0.12)
+    x_lo, x_hi = lo[0] + wall_margin + sway, hi[0] - wall_margin - sway
+    steps = max(frames - 1, 1)
+    for _ in range(20):  # narrower rooms / longer walks: straighter
+        length = v * steps
+        room_left = hi[1] - end_margin - z0
+        if length * np.cos(heading) > room_left:
+            length = room_left / np.cos(heading)
+        dx = length * np.sin(heading)
+        a, b = x_lo - min(dx, 0.0), x_hi - max(dx, 0.0)
+        if a <= b:
+            break
+        heading *= 0.8
+    else:
+        heading, dx, a, b = 0.0, 0.0, x_lo, x_hi
+        length = min(v * steps, hi[1] - end_margin - z0)
+    x0 = rng.uniform(a, max(a, b))
+    return WalkPlan(
+        np.array([x0, z0]),
+        float(heading),
+        float(length / steps),
+        float(sway),
+        float(rng.uniform(2.0, 4.0)),
+        float(rng.uniform(0, 2 * np.pi)),
     )
-    pitch = np.radians(rng.uniform(4, 16)) + np.radians(4) * np.sin(2 * np.pi * t / rng.uniform(40, 90) + 1.0)
-    roll = np.radians(rng.uniform(1, 3)) * np.sin(2 * np.pi * t / rng.uniform(40, 90) + 2.0)
-    y = -height + 0.03 * np.sin(2 * np.pi * t / rng.uniform(30, 80))
+
+
+def handheld(plan: WalkPlan, frames: int, rng: np.random.Generator, height: float) -> np.ndarray:
+    """Poses ``(T, 4, 4)`` of a handheld camera walking ``plan``: it looks roughly where it walks (a fixed
+    offset of up to 20 degrees, so that the motion is forward or diagonal in the camera frame), with a slow
+    yaw sway of 5-12 degrees (periods of 70-130 frames: ~0.2-0.6 deg/frame), a slight downward pitch, small
+    roll, a walking bob and frame-to-frame shake."""
+    t = np.arange(frames)
+    s = t * plan.speed
+    xz = plan.centre(s)
+    offset = rng.uniform(-np.radians(20), np.radians(20))
+    offset = np.clip(plan.heading + offset, -np.radians(35), np.radians(35)) - plan.heading
+    yaw = plan.heading + offset
+    yaw = yaw + np.radians(rng.uniform(5, 12)) * np.sin(
+        2 * np.pi * t / rng.uniform(70, 130) + rng.uniform(0, 6.3)
+    )
+    pitch = np.radians(rng.uniform(4, 16)) + np.radians(2) * np.sin(
+        2 * np.pi * t / rng.uniform(60, 120) + rng.uniform(0, 6.3)
+    )
+    roll = np.radians(rng.uniform(0.5, 2)) * np.sin(
+        2 * np.pi * t / rng.uniform(60, 120) + rng.uniform(0, 6.3)
+    )
+    y = -height + 0.015 * np.sin(2 * np.pi * s / (plan.sway_length / 2) + rng.uniform(0, 6.3))
 
     def jitter(sigma: float, n: int) -> np.ndarray:
         e = rng.standard_normal((frames + 2, n)) * sigma
         return (e[:-2] + e[1:-1] + e[2:]) / np.sqrt(3)
 
-    jt, jr = jitter(0.003, 3), jitter(np.radians(0.15), 3)
+    jt, jr = jitter(0.002, 3), jitter(np.radians(0.06), 3)
     poses = np.zeros((frames, 4, 4))
     for i in range(frames):
         R = camera_rotation(yaw[i] + jr[i, 0], pitch[i] + jr[i, 1], roll[i] + jr[i, 2])
