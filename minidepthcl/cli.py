@@ -22,6 +22,8 @@ from typing import Any
 from minidepthcl.config import (
     METHODS,
     PRESETS,
+    PRETRAIN,
+    PRETRAIN_DOMAIN,
     SEQUENCES,
     RunConfig,
     build_config,
@@ -85,8 +87,11 @@ def ensure_data(cfg: RunConfig, quiet: bool = False, render: bool = False) -> Pa
 
 
 # ----------------------------------------------------------------------------------------------- arguments
-def _config_from_args(args: argparse.Namespace, method: str | None = None) -> RunConfig:
-    overrides: dict[str, Any] = {}
+def _config_from_args(
+    args: argparse.Namespace, method: str | None = None, overrides: dict[str, Any] | None = None
+) -> RunConfig:
+    base = overrides or {}
+    overrides = {}
     if getattr(args, "config", None):
         try:
             overrides = json.loads(Path(args.config).read_text())
@@ -115,13 +120,23 @@ def _config_from_args(args: argparse.Namespace, method: str | None = None) -> Ru
         sets.append(f"data.root={json.dumps(str(args.data_root))}")
     if getattr(args, "threads", None):
         sets.append(f"threads={args.threads}")
-    cfg = build_config(args.preset, method or args.method, overrides, sets)
+    cfg = build_config(args.preset, method or args.method, _merge(base, overrides), sets)
     if cfg.device.startswith("cuda"):
         import torch
 
         if not torch.cuda.is_available():
             raise ConfigError(f"--device: {cfg.device} requested but CUDA is not available on this machine")
     return cfg
+
+
+def _merge(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
+    """Nested dict merge, ``b`` wins."""
+    out = dict(a)
+    for key, value in b.items():
+        out[key] = (
+            _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+        )
+    return out
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -162,7 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reproduce", help="Joint, NCT, ER/ContextDepth and MonoDepthCL: the paper's Table 2")
     _add_common(p)
-    p.add_argument("--buffers", type=int, nargs="+", default=[200], help="buffer sizes (default 200)")
+    p.add_argument(
+        "--buffers", type=int, nargs="+", help="buffer sizes (default: the preset's, 200 for tiny)"
+    )
     p.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds (default 0)")
     p.add_argument(
         "--methods",
@@ -179,6 +196,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--out", help="where to write the comparison of several runs (default: the first's parent)"
     )
+
+    p = sub.add_parser(
+        "pretrain",
+        help="self-supervised pretraining on the playground domain (the ImageNet "
+        "analogue): writes OUT/pretrained.pt",
+    )
+    _add_common(p)
+    p.add_argument("--seed", type=int, help="seed (default 0)")
+    p.add_argument("--out", required=True, help="run directory; the weights go to OUT/pretrained.pt")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted pretraining run in --out")
 
     p = sub.add_parser("render", help="render (or check the cache of) the synthetic tasks of a preset")
     _add_common(p)
@@ -245,10 +272,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     if args.jobs < 1:
         raise ConfigError(f"--jobs: expected an integer >= 1, got {args.jobs}")
-    for b in args.buffers:
+    for b in args.buffers or []:
         if b < 1:
             raise ConfigError(f"--buffers: expected sizes >= 1, got {b}")
     out = Path(args.out)
+    preset_buffer = build_config(args.preset, "er").method.buffer_size
     jobs, dirs = [], []
     root = None
     for seed in args.seeds:
@@ -257,7 +285,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                 raise ConfigError(
                     f"--methods: unknown method {method!r}; valid methods: {', '.join(METHODS)}"
                 )
-            buffers = args.buffers if METHODS[method].replay else [None]
+            buffers = (args.buffers or [preset_buffer]) if METHODS[method].replay else [None]
             for b in buffers:
                 args.buffer, args.seed = b, seed
                 cfg = _config_from_args(args, method)
@@ -309,6 +337,46 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_pretrain(args: argparse.Namespace) -> int:
+    """Self-supervised pretraining on the playground domain; writes ``OUT/pretrained.pt``."""
+    from minidepthcl.experiment import check_run_dir, load_tasks, train_run
+    from minidepthcl.io import load_checkpoint
+    from minidepthcl.models import DepthPoseModel
+    from minidepthcl.models.pretrained import save_pretrained
+
+    if args.preset not in PRETRAIN:
+        raise ConfigError(
+            f"--preset: no pretraining budget for {args.preset!r}; valid: {', '.join(PRETRAIN)}"
+        )
+    if args.tasks:
+        raise ConfigError("--tasks: pretraining always uses the playground domain (disjoint from CUDE)")
+    args.tasks = None
+    cfg = _config_from_args(args, "nct", overrides=PRETRAIN[args.preset])
+    out = Path(args.out)
+    check_run_dir(out, args.resume)
+    root = ensure_data(cfg, args.quiet)
+    train, test = load_tasks(cfg, root)
+    results = train_run(cfg, out, train, test, resume=args.resume, quiet=args.quiet, log=_printer(args.quiet))
+    model = DepthPoseModel.from_config(cfg.model.replace(pretrained=""))
+    model.load_state_dict(load_checkpoint(out / "checkpoint.pt")["working"])
+    summary = results["models"]["working"]["summary"]
+    info = {
+        "command": "minidepthcl " + " ".join(sys.argv[1:]) if sys.argv[1:] else "minidepthcl pretrain",
+        "preset": args.preset,
+        "seed": cfg.seed,
+        "data": {k: getattr(cfg.data, k) for k in ("tasks", "render_seed", "n_train_sequences", "frames")},
+        "steps": sum(results["timings"]["steps"]),
+        "playground_test": {"abs_rel": summary["abs_rel"]["final"], "a1": summary["a1"]["final"]},
+    }
+    save_pretrained(model, cfg.model, out / "pretrained.pt", info)
+    print(
+        f"pretrained {info['steps']} steps on {PRETRAIN_DOMAIN}: "
+        f"test abs_rel {summary['abs_rel']['final']:.3f}"
+        f" -> {out / 'pretrained.pt'} (use it with --set model.pretrained={out / 'pretrained.pt'})"
+    )
+    return 0
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     cfg = _config_from_args(args)
     root = ensure_data(cfg, args.quiet, render=True)
@@ -316,7 +384,13 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"train": cmd_train, "reproduce": cmd_reproduce, "report": cmd_report, "render": cmd_render}
+COMMANDS = {
+    "train": cmd_train,
+    "reproduce": cmd_reproduce,
+    "report": cmd_report,
+    "render": cmd_render,
+    "pretrain": cmd_pretrain,
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -24,7 +24,9 @@ SEQUENCES: dict[str, tuple[str, ...]] = {
     "cude5": ("vkitti2", "kitti", "nyuv2", "cityscapes", "ddad"),
     "cude4-swapped": ("vkitti2", "kitti", "cityscapes", "nyuv2"),
 }
-DOMAINS = ("vkitti2", "kitti", "nyuv2", "cityscapes", "ddad")
+DOMAINS = ("vkitti2", "kitti", "nyuv2", "cityscapes", "ddad", "playground")
+#: The pretraining domain (data_synth's playground, disjoint from every CUDE task): never a CUDE task itself.
+PRETRAIN_DOMAIN = "playground"
 
 
 def default_data_root() -> Path:
@@ -177,6 +179,17 @@ def _preset_paper() -> dict[str, Any]:
 
 
 PRESETS = {"smoke": _preset_smoke, "tiny": _preset_tiny, "paper": _preset_paper}
+
+#: ``minidepthcl pretrain``: self-supervised training on the playground domain, per preset (applied on top of
+#: the preset, before the user's --set). Its weights are the ImageNet analogue (models/pretrained.py).
+PRETRAIN: dict[str, dict[str, Any]] = {
+    "smoke": {"data": {"tasks": [PRETRAIN_DOMAIN]}},
+    "tiny": {
+        "data": {"tasks": [PRETRAIN_DOMAIN], "n_train_sequences": 64, "n_test_sequences": 4, "frames": 30},
+        "train": {"epochs_per_task": 24},
+    },
+    "paper": {"data": {"tasks": [PRETRAIN_DOMAIN], "n_train_sequences": 400, "frames": 32}},
+}
 
 
 def build_config(
@@ -387,6 +400,15 @@ def parse_real_task(spec: str) -> dict[str, Any]:
     if test == train:
         raise ConfigError(f"--tasks: cannot derive the test split from {train!r}; give it as a third field")
     return {"domain": domain, "root": parts[0], "train_split": train, "test_split": test, "options": {}}
+
+
+def from_dict(values: dict[str, Any]) -> RunConfig:
+    """The configuration saved by :func:`to_dict` (in results.json and checkpoints), validated again."""
+    preset = values.get("preset", "tiny")
+    cfg = RunConfig(preset=preset, model=get_preset(preset) if preset in PRESETS else ModelConfig())
+    cfg = apply_dict(cfg, values)
+    validate(cfg)
+    return cfg
 
 
 def to_dict(cfg: RunConfig) -> dict[str, Any]:

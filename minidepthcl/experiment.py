@@ -11,17 +11,20 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from minidepthcl.config import RunConfig, to_dict
+from minidepthcl.config import RunConfig, from_dict, to_dict
+from minidepthcl.continual.buffer import ReservoirBuffer
 from minidepthcl.continual.trainer import CHECKPOINT, Trainer
 from minidepthcl.data.synthetic import load_synthetic_task
 from minidepthcl.data.tasks import TaskSource
 from minidepthcl.errors import CheckpointError, DataError
-from minidepthcl.io import atomic_write_bytes, atomic_write_json
+from minidepthcl.io import atomic_write_bytes, atomic_write_json, load_checkpoint
+from minidepthcl.models import DepthPoseModel
 from minidepthcl.report import figures, tables
 from minidepthcl.report.summary import RESULTS_FORMAT, build_results
 
@@ -106,6 +109,50 @@ def train_run(
     if trainer.dist.is_main:  # in a torchrun job every rank holds the same results; rank 0 writes them
         write_outputs(results, out_dir)
     return results
+
+
+@dataclass
+class Run:
+    """A run directory loaded back: its configuration, models, replay buffers and results.
+
+    Attributes:
+        config: the run's :class:`RunConfig`.
+        working: the working model (eval mode).
+        context: the context model, or None.
+        buffers: the replay buffer of every rank (one for a single process), empty without replay.
+        results: ``results.json`` if the run finished, else None.
+        progress: where the checkpoint stands (``task``, ``epoch``, ``step_in_epoch``, ``global_step``).
+    """
+
+    config: RunConfig
+    working: DepthPoseModel
+    context: DepthPoseModel | None
+    buffers: list[ReservoirBuffer]
+    results: dict[str, Any] | None
+    progress: dict[str, int]
+
+
+def load_run(out_dir: str | Path) -> Run:
+    """Load ``out_dir/checkpoint.pt`` (and ``results.json`` when present) into models and buffers."""
+    out_dir = Path(out_dir)
+    state = load_checkpoint(out_dir / CHECKPOINT)
+    cfg = from_dict(state["config"])
+    models = []
+    for key in ("working", "context"):
+        if state.get(key) is None:
+            models.append(None)
+            continue
+        model = DepthPoseModel.from_config(cfg.model.replace(pretrained=""))
+        model.load_state_dict(state[key])
+        models.append(model.eval())
+    buffers = []
+    for entry in state["buffer"] or []:
+        if entry is not None:
+            buf = ReservoirBuffer(int(entry["capacity"]), tuple(entry["frames"].shape[1:]))
+            buf.load_state_dict(entry)
+            buffers.append(buf)
+    results = read_results(out_dir) if (out_dir / RESULTS).exists() else None
+    return Run(cfg, models[0], models[1], buffers, results, dict(state["progress"]))
 
 
 def write_outputs(results: dict[str, Any], out_dir: str | Path) -> None:

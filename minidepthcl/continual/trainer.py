@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from minidepthcl.config import RunConfig, to_dict
+from minidepthcl.config import MethodConfig, RunConfig, to_dict
 from minidepthcl.continual import distributed
 from minidepthcl.continual.buffer import ReservoirBuffer
 from minidepthcl.continual.step import LossSettings, compute_losses, prepare_inputs
@@ -61,6 +61,18 @@ class Progress:
 def step_rng(seed: int, stream: int, *counters: int) -> np.random.Generator:
     """The generator of one random stream at one point of the run (counter-based seeding)."""
     return np.random.default_rng([seed, stream, *counters])
+
+
+def ema_alpha_for(method: MethodConfig, steps_per_task: int) -> float:
+    """The EMA coefficient of a run: ``method.alpha``, or, with ``ema_horizon > 0``, the alpha whose time
+    constant ``1 / ((1 - alpha) nu)`` is ``ema_horizon`` tasks of ``steps_per_task`` steps.
+
+    The paper's alpha = 0.999, nu = 0.05 give a 20,000-step time constant on 30,000-step tasks (12,000
+    samples / batch 8 x 20 epochs): 0.67 of a task. Smaller presets keep that ratio, not the raw alpha.
+    """
+    if method.ema_horizon <= 0:
+        return method.alpha
+    return float(min(max(1.0 - 1.0 / (method.nu * method.ema_horizon * steps_per_task), 0.0), 1.0))
 
 
 class Trainer:
@@ -147,16 +159,8 @@ class Trainer:
         return self.cfg.train.epochs_per_task
 
     def ema_alpha(self, task: TaskSource) -> float:
-        """alpha, or the alpha whose EMA time constant ``1 / ((1 - alpha) nu)`` is ``ema_horizon`` tasks.
-
-        The paper's alpha = 0.999, nu = 0.05 give a 20,000-step time constant on 30,000-step tasks (12,000
-        samples / batch 8 x 20 epochs): 0.67 of a task. Smaller presets keep that ratio, not the raw alpha.
-        """
-        m = self.cfg.method
-        if m.ema_horizon <= 0:
-            return m.alpha
-        steps = self.epochs() * self.steps_per_epoch(task)
-        return float(min(max(1.0 - 1.0 / (m.nu * m.ema_horizon * steps), 0.0), 1.0))
+        """The EMA coefficient while training ``task`` (:func:`ema_alpha_for`)."""
+        return ema_alpha_for(self.cfg.method, self.epochs() * self.steps_per_epoch(task))
 
     def _new_optimizer(self) -> torch.optim.Optimizer:
         t = self.cfg.train

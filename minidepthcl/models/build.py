@@ -12,6 +12,7 @@ from torch import nn
 from minidepthcl.models.depth import DepthDecoder, DepthNet
 from minidepthcl.models.pose import PoseNet, PosePrediction
 from minidepthcl.models.presets import ModelConfig, get_preset
+from minidepthcl.models.pretrained import load_pretrained
 from minidepthcl.models.resnet import ResNetEncoder
 
 
@@ -70,9 +71,12 @@ class DepthPoseModel(nn.Module):
 
     @classmethod
     def from_config(cls, cfg: ModelConfig | str) -> DepthPoseModel:
-        """Build from a :class:`ModelConfig` or a preset name."""
+        """Build from a :class:`ModelConfig` or a preset name (loading ``cfg.pretrained`` weights if set)."""
         cfg = _resolve(cfg)
-        return cls(*build_models(cfg), config=cfg)
+        model = cls(*build_models(cfg), config=cfg)
+        if cfg.pretrained:
+            load_pretrained(model, cfg, cfg.pretrained, cfg.pretrained_parts)
+        return model
 
     def forward_depth(self, images: torch.Tensor) -> list[torch.Tensor]:
         """``DepthNet.forward``: ``(B, 3, H, W)`` -> 4 sigmoid disparities ``(B, 1, H / 2^s, W / 2^s)``."""

@@ -32,6 +32,9 @@ class ModelConfig:
             pixels), the principal point at the image centre. 0.58 is KITTI's ``fx / W`` (721 / 1242).
         norm: BatchNorm in both encoders (``False``: ablation).
         image_height, image_width: network input size (multiples of 8, >= 40; ``DepthNet``).
+        pretrained: weights to start from (a path or a shipped name, :mod:`minidepthcl.models.pretrained`);
+            ``""``: random initialisation.
+        pretrained_parts: ``"encoders"`` (the ImageNet analogue) or ``"all"``.
     """
 
     num_layers: int = 18
@@ -52,6 +55,8 @@ class ModelConfig:
     norm: bool = True
     image_height: int = 192
     image_width: int = 640
+    pretrained: str = ""
+    pretrained_parts: str = "encoders"
 
     def __post_init__(self) -> None:
         for name in ("num_layers", "pose_num_layers"):
@@ -73,6 +78,8 @@ class ModelConfig:
         if self.init_depth is not None:
             disp_for_depth(self.init_depth, self.min_depth, self.max_depth)  # raises if out of range
         check_depth_input_size("image_height, image_width", self.image_height, self.image_width)
+        if self.pretrained_parts not in ("encoders", "all"):
+            raise ValueError(f"pretrained_parts: expected 'encoders' or 'all', got {self.pretrained_parts!r}")
 
     @property
     def intrinsics_init(self) -> tuple[float, float]:

@@ -1,4 +1,9 @@
-"""Figures: the task-wise heatmap (paper Fig. 5) and learning curves over epochs (paper Fig. 4)."""
+"""Figures: the task-wise heatmap (paper Fig. 5) and learning curves over epochs (paper Fig. 4).
+
+Built on ``matplotlib.figure.Figure`` directly (no pyplot, no global backend switch), so importing this module
+leaves a notebook's inline backend alone. Each function returns the figure (displayed inline by Jupyter) and
+writes a PNG when given a ``path``.
+"""
 
 from __future__ import annotations
 
@@ -6,31 +11,31 @@ import io
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 
 from minidepthcl.io import atomic_write_bytes
 from minidepthcl.reference.metrics import LOWER_IS_BETTER
 from minidepthcl.report.summary import matrix
 
 
-def _save(fig: plt.Figure, path: str | Path) -> None:
+def _save(fig: Figure, path: str | Path | None) -> None:
+    if path is None:
+        return
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=120, bbox_inches="tight")
-    plt.close(fig)
     atomic_write_bytes(path, buffer.getvalue())
 
 
 def heatmap(
-    results: dict[str, Any], path: str | Path, metric: str = "abs_rel", model: str | None = None
-) -> None:
+    results: dict[str, Any], path: str | Path | None = None, metric: str = "abs_rel", model: str | None = None
+) -> Figure:
     """Matrix A of ``metric`` as a heatmap; cells above the diagonal (not yet trained) are drawn hatched."""
     A = matrix(results, metric, model)
     tasks = results["tasks"]
-    fig, ax = plt.subplots(figsize=(1.2 * len(tasks) + 2, 0.9 * len(A) + 1.5))
+    fig = Figure(figsize=(1.2 * len(tasks) + 2, 0.9 * len(A) + 1.5))
+    ax = fig.subplots()
     cmap = "viridis_r" if LOWER_IS_BETTER[metric] else "viridis"
     im = ax.imshow(A, cmap=cmap, aspect="auto")
     for i in range(A.shape[0]):
@@ -47,7 +52,7 @@ def heatmap(
                 bbox={"facecolor": "white", "alpha": 0.6, "lw": 0} if not future else None,
             )
             if future:
-                ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="//", lw=0, alpha=0.4))
+                ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="//", lw=0, alpha=0.4))
     ax.set_xticks(range(len(tasks)), tasks)
     rows = ["joint"] if results["joint"] else [f"after {t}" for t in tasks[: A.shape[0]]]
     ax.set_yticks(range(A.shape[0]), rows)
@@ -56,17 +61,21 @@ def heatmap(
     ax.set_title(f"{results['method']} ({name} model): {metric}")
     fig.colorbar(im, ax=ax, fraction=0.046)
     _save(fig, path)
+    return fig
 
 
-def curves(results: dict[str, Any], path: str | Path, metric: str = "a1", model: str | None = None) -> bool:
-    """Per-task test performance over training epochs, task boundaries marked. False if no per-epoch data."""
+def curves(
+    results: dict[str, Any], path: str | Path | None = None, metric: str = "a1", model: str | None = None
+) -> Figure | None:
+    """Per-task test performance over training epochs, task boundaries marked; None without per-epoch data."""
     points = results.get("curves", {}).get(model or results["report_model"], [])
     if not points:
-        return False
+        return None
     tasks = results["tasks"]
     epochs_per_task = results["config"]["train"]["epochs_per_task"]
     x = np.array([p["task"] * epochs_per_task + p["epoch"] + 1 for p in points])
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    fig = Figure(figsize=(8, 3.5))
+    ax = fig.subplots()
     for j, name in enumerate(tasks):
         ax.plot(x, [p["metrics"][j][metric] for p in points], marker=".", label=name)
     if not results["joint"]:
@@ -77,4 +86,4 @@ def curves(results: dict[str, Any], path: str | Path, metric: str = "a1", model:
     ax.set_title(f"{results['method']}: test {metric} per task during training")
     ax.legend(fontsize=8, ncol=len(tasks))
     _save(fig, path)
-    return True
+    return fig

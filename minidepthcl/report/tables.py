@@ -82,7 +82,7 @@ def comparison_rows(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     for res in runs:
         cfg = res["config"]["method"]
         buffer = str(cfg["buffer_size"]) if cfg["replay"] else "--"
-        labels = _labels(res)
+        labels = table_rows_of(res)
         for label, model in labels:
             cells = {}
             for s, m in TABLE2_COLUMNS:
@@ -103,8 +103,8 @@ def comparison_rows(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
-def _labels(res: dict[str, Any]) -> list[tuple[str, str]]:
-    """Which table rows a run gives: (label, model)."""
+def table_rows_of(res: dict[str, Any]) -> list[tuple[str, str]]:
+    """Which rows of Table 2 a run gives, as (label, model): ER runs give ER and ContextDepth."""
     name = res["method"]
     if name == "joint":
         return [("Joint", "working")]

@@ -190,3 +190,20 @@ def test_bf16_autocast_trains_and_keeps_float32_losses(fake_tasks, tmp_path):
     A = np.array(res["models"]["working"]["matrices"]["abs_rel"])
     assert np.isfinite(A).all()
     assert all(np.isfinite(loss["total"]) for loss in res["losses"])
+
+
+def test_load_run_gives_back_models_buffer_and_results(fake_tasks, tmp_path):
+    from minidepthcl.experiment import load_run
+    from minidepthcl.report import figures
+
+    res = train_run(_cfg("er"), tmp_path, *fake_tasks, quiet=True)
+    run = load_run(tmp_path)
+    assert run.config.method.name == "er" and run.results["models"] == res["models"]
+    assert run.context is not None and not run.working.training
+    assert len(run.buffers) == 1 and len(run.buffers[0]) == run.config.method.buffer_size
+    assert run.progress["task"] == 2
+    import matplotlib
+
+    backend = matplotlib.get_backend()
+    fig = figures.heatmap(res)  # no path: only the figure, and the backend is left alone
+    assert fig.axes and matplotlib.get_backend() == backend

@@ -1,0 +1,62 @@
+"""Pretrained weights: save, load encoders only or everything, and clear errors."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from minidepthcl.models import DepthPoseModel, get_preset
+from minidepthcl.models.pretrained import load_pretrained, read_pretrained, save_pretrained
+
+
+@pytest.fixture
+def weights(tmp_path):
+    torch.manual_seed(1)
+    source = DepthPoseModel.from_config("smoke")
+    with torch.no_grad():
+        for p in source.parameters():
+            p.add_(torch.randn_like(p))
+    path = tmp_path / "w.pt"
+    save_pretrained(source, get_preset("smoke"), path, {"made_by": "test"})
+    return source, path
+
+
+def _same(a: torch.Tensor, b: torch.Tensor) -> bool:
+    return torch.equal(a.half().float(), b.float()) if a.is_floating_point() else torch.equal(a, b)
+
+
+def test_encoders_only_leaves_decoders_and_pose_head_at_their_init(weights):
+    source, path = weights
+    torch.manual_seed(2)
+    fresh = DepthPoseModel.from_config("smoke")
+    init = {k: v.clone() for k, v in fresh.state_dict().items()}
+    info = load_pretrained(fresh, get_preset("smoke"), str(path), "encoders")
+    assert info == {"made_by": "test"}
+    for key, value in fresh.state_dict().items():
+        if key.startswith(("depth.encoder.", "pose.encoder.")):
+            assert _same(source.state_dict()[key], value), key
+        else:
+            assert torch.equal(init[key], value), key
+
+
+def test_all_parts_and_loading_through_the_config(weights):
+    source, path = weights
+    cfg = get_preset("smoke", pretrained=str(path), pretrained_parts="all")
+    model = DepthPoseModel.from_config(cfg)
+    for key, value in model.state_dict().items():
+        assert _same(source.state_dict()[key], value), key
+    assert read_pretrained(str(path))["state_dict"]["depth.encoder.conv1.weight"].dtype == torch.float16
+
+
+def test_architecture_mismatch_and_bad_files_are_clear_errors(weights, tmp_path):
+    _, path = weights
+    with pytest.raises(ValueError, match=r"another architecture.*width"):
+        DepthPoseModel.from_config(get_preset("tiny", pretrained=str(path)))
+    with pytest.raises(ValueError, match=r"no weights file 'nope'.*shipped weights"):
+        DepthPoseModel.from_config(get_preset("smoke", pretrained="nope"))
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"garbage")
+    with pytest.raises(ValueError, match="not a readable weights file"):
+        DepthPoseModel.from_config(get_preset("smoke", pretrained=str(bad)))
+    with pytest.raises(ValueError, match="pretrained_parts"):
+        get_preset("smoke", pretrained_parts="decoder")
