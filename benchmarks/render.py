@@ -5,6 +5,7 @@
     python benchmarks/render.py --sizes 48x160 96x320 --repeats 5
     python benchmarks/render.py --consistency   # also the GT-warp check per domain (README table)
     python benchmarks/render.py --signal --no-fps --no-dataset   # photometric signal per band of rows
+    python benchmarks/render.py --no-fps --no-dataset --pretrain  # the playground pretraining set's time
 
 fps = frames / wall time of ``render_sequence`` (scene building included, the per-process texture atlas built
 once beforehand), median over ``--repeats`` sequences. The dataset time is a cold ``render_dataset`` into a
@@ -13,10 +14,14 @@ temporary directory with the default worker count (min(2, cpu count)).
 ``--signal``: per domain and band of image rows (6 bands: 8 rows each at 48x160), the training loss's
 per-pixel error (0.85 SSIM + 0.15 L1) of the unwarped source vs the target ("identity") and of the GT-depth
 + GT-pose warp vs the target ("warp"), on static, in-view, non-occluded pixels only (no sky, ego bonnet or
-moving cars), sources t-1 and t+1 of 8 targets in each of 4 test sequences, stops skipped. The signal ratio
-identity / warp is what self-supervision can learn depth from: ~1 means any depth explains that band. The
-``ground`` columns restrict the same to road / floor pixels (world y = 0 by the GT). ``--erode`` keeps only
-pixels whose whole 3x3 SSIM window is judged (the texture alone, without nearby silhouettes and borders).
+moving cars), sources t-1 and t+1 of 8 targets in each of 4 (``--n-seq``) test sequences, stops skipped. The
+signal ratio identity / warp is what self-supervision can learn depth from: ~1 means any depth explains that
+band. The ``ground`` columns restrict the same to road / floor pixels (world y = 0 by the GT). ``--erode``
+keeps only pixels whose whole 3x3 SSIM window is judged (the texture alone, without nearby silhouettes and
+borders).
+
+``--pretrain``: a cold ``render_dataset`` of the playground pretraining set (64 train + 4 test sequences x 30
+frames at 48x160, ``--workers``, default min(2, cpu count)).
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from data_synth import CUDE4, DOMAINS, TINY, render_dataset, render_sequence
+from data_synth import CUDE4, DOMAINS, PRETRAIN, TINY, render_dataset, render_sequence
 from data_synth.consistency import photometric_floor, sequence_consistency, signal_bands
 
 
@@ -105,6 +110,13 @@ def main() -> None:
     p.add_argument("--signal", action="store_true", help="photometric signal per band of rows, first size")
     p.add_argument("--erode", action="store_true", help="--signal on pixels with a fully judged 3x3 window")
     p.add_argument("--no-fps", action="store_true", help="skip the fps table")
+    p.add_argument(
+        "--n-seq", type=int, default=4, help="test sequences per domain for --signal/--consistency"
+    )
+    p.add_argument(
+        "--pretrain", action="store_true", help="time the playground pretraining set (64 + 4 seq.)"
+    )
+    p.add_argument("--workers", type=int, default=None, help="processes for the dataset timings")
     args = p.parse_args()
     sizes = [tuple(int(x) for x in s.split("x")) for s in args.sizes]
     print(f"cpu count {os.cpu_count()}, load average {os.getloadavg()[0]:.2f}")
@@ -119,21 +131,25 @@ def main() -> None:
     if args.signal:
         size = sizes[0]
         print(
-            f"\nPhotometric signal at {size[0]}x{size[1]}: 4 test sequences x 10 frames, sources t-1 and t+1"
+            f"\nPhotometric signal at {size[0]}x{size[1]}: {args.n_seq} test sequences x 10 frames, "
+            "sources t-1 and t+1"
         )
         print(
             "| domain | rows | identity | warp | ratio | ground | ground id. | ground warp | ground ratio |"
         )
         print("|---|---|---|---|---|---|---|---|---|")
         for d in args.domains:
-            print_signal(d, signal(d, size, 4, 10, erode=args.erode))
+            print_signal(d, signal(d, size, args.n_seq, 10, erode=args.erode))
     if args.consistency:
         size = sizes[0]
-        print(f"\nGT-warp check at {size[0]}x{size[1]}: 4 test sequences x 10 frames, sources t-1 and t+1")
+        print(
+            f"\nGT-warp check at {size[0]}x{size[1]}: {args.n_seq} test sequences x 10 frames, "
+            "sources t-1 and t+1"
+        )
         print("| domain | warp L1 | identity L1 | checked px | geometry | warp loss | identity loss |")
         print("|---|---|---|---|---|---|---|")
         for d in args.domains:
-            r = consistency(d, size, 4, 10)
+            r = consistency(d, size, args.n_seq, 10)
             print(
                 f"| {d} | {r['warp']:.4f} | {r['identity']:.4f} | {r['fraction']:.0%} | "
                 f"{r['geometry']:.1e} | {r['warp_loss']:.4f} | {r['identity_loss']:.4f} |",
@@ -143,7 +159,7 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:
             cpu0 = _cpu()
             t0 = time.perf_counter()
-            render_dataset(tmp, CUDE4)
+            render_dataset(tmp, CUDE4, workers=args.workers)
             dt = time.perf_counter() - t0
             cpu = _cpu() - cpu0
         n = len(CUDE4) * (TINY["n_train"] + TINY["n_test"])
@@ -151,6 +167,18 @@ def main() -> None:
             f"tiny CUDE-4 ({n} sequences x {TINY['frames']} frames at {TINY['size'][0]}x{TINY['size'][1]}, "
             f"train + test): {dt:.1f} s wall, {cpu:.1f} s CPU (all processes), "
             f"load average {os.getloadavg()[0]:.2f}"
+        )
+
+    if args.pretrain:
+        with tempfile.TemporaryDirectory() as tmp:
+            cpu0 = _cpu()
+            t0 = time.perf_counter()
+            render_dataset(tmp, PRETRAIN, (48, 160), n_train=64, n_test=4, frames=30, workers=args.workers)
+            dt = time.perf_counter() - t0
+            cpu = _cpu() - cpu0
+        print(
+            f"playground pretraining set (64 + 4 sequences x 30 frames at 48x160): {dt:.1f} s wall, "
+            f"{cpu:.1f} s CPU (all processes), load average {os.getloadavg()[0]:.2f}"
         )
 
 

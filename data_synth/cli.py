@@ -59,6 +59,8 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--out", required=True, help="PNG path")
     v.add_argument("--frames", type=int, default=3, help="sequences (middle frames) per domain")
     v.add_argument("--domains", nargs="+", default=None)
+    v.add_argument("--per-row", type=int, default=None, help="sequences per row (default: all of a domain)")
+    v.add_argument("--scale", type=int, default=None, help="pixel zoom (default: 480 / width)")
     c = sub.add_parser("verify", help="check every file of a dataset against the manifest's sha256")
     c.add_argument("--root", required=True)
     return p
@@ -91,9 +93,14 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "preview":
             from data_synth.preview import preview
 
-            if args.frames < 1:
-                raise _Exit(f"--frames: expected an integer >= 1, got {args.frames}")
-            print(preview(args.root, args.out, args.frames, domains=args.domains))
+            for flag, value in (
+                ("--frames", args.frames),
+                ("--per-row", args.per_row),
+                ("--scale", args.scale),
+            ):
+                if value is not None and value < 1:
+                    raise _Exit(f"{flag}: expected an integer >= 1, got {value}")
+            print(preview(args.root, args.out, args.frames, args.scale, args.domains, args.per_row))
         elif args.command == "verify":
             problems = verify_dataset(args.root)
             for line in problems:

@@ -135,13 +135,15 @@ def render_dataset(
             "n_train": n_train,
             "n_test": n_test,
             "layout": spec.layout,
-            "K": spec.K(*size).tolist(),
+            "K": None if spec.fx_rel_range else spec.K(*size).tolist(),  # None: per sequence (its file)
             "eval_min_depth": spec.eval_min_depth,
             "eval_max_depth": spec.eval_max_depth,
             "sky_depth": SKY_DEPTH,
             "summary": spec.summary,
             "files": files,
         }
+        if spec.fx_rel_range:
+            entries[d]["fx_rel_range"] = list(spec.fx_rel_range)
     t0 = time.perf_counter()
     try:
         if workers == 1 or len(jobs) <= 1:

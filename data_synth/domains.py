@@ -1,4 +1,5 @@
-"""The five domains: camera, evaluation range, motion and look of each synthetic analogue of a CUDE task.
+"""The domains: camera, evaluation range, motion and look of each synthetic analogue of a CUDE task, and the
+pretraining domain ``playground`` (disjoint from CUDE, a camera of its own per sequence).
 
 Intrinsics are specified for the 192 x 640 reference size (the paper's input size) and scaled to any other
 size with :func:`minidepthcl.reference.camera.scale_intrinsics` (pixel centres at integers, area resampling),
@@ -37,15 +38,31 @@ class DomainSpec:
     weathers: tuple[tuple[str, float], ...]  # (name, probability) per sequence
     real: bool  # sensor effects (noise, blur, vignetting, exposure jitter, colour cast)
     bonnet: bool = False
-    moving_cars: int = 0  # at most this many independently moving cars per sequence
+    moving_cars: int = 0  # at most this many independently moving cars (objects) per sequence
     eval_min_depth: float = 1e-3  # monodepth2's MIN_DEPTH
+    #: ``(lo, hi)``: the domain has no single camera; each sequence draws ``fx_rel`` from this range (square
+    #: pixels at the reference size, ``fy_rel = fx_rel * 640 / 192``) and stores its own K. ``fx_rel`` /
+    #: ``fy_rel`` are then only the range's midpoint.
+    fx_rel_range: tuple[float, float] | None = None
 
-    def K(self, height: int, width: int) -> np.ndarray:
-        """``(3, 3)`` float64 intrinsics for an image of ``height x width`` pixels."""
+    def K(self, height: int, width: int, fx_rel: float | None = None) -> np.ndarray:
+        """``(3, 3)`` float64 intrinsics for an image of ``height x width`` pixels.
+
+        ``fx_rel``: the sequence's own focal length (``fx / W`` at the reference size, square pixels there),
+        required by a domain with ``fx_rel_range`` (its K is per sequence: read it from the sequence file).
+        """
         H0, W0 = REF_SIZE
-        K0 = np.array(
-            [[self.fx_rel * W0, 0.0, (W0 - 1) / 2], [0.0, self.fy_rel * H0, (H0 - 1) / 2], [0.0, 0.0, 1.0]]
-        )
+        if fx_rel is None:
+            if self.fx_rel_range is not None:
+                lo, hi = self.fx_rel_range
+                raise ValueError(
+                    f"{self.name}: no single K (fx/W is drawn per sequence in [{lo}, {hi}]); read K from "
+                    f"each sequence file"
+                )
+            fx, fy = self.fx_rel * W0, self.fy_rel * H0
+        else:
+            fx = fy = float(fx_rel) * W0
+        K0 = np.array([[fx, 0.0, (W0 - 1) / 2], [0.0, fy, (H0 - 1) / 2], [0.0, 0.0, 1.0]])
         return scale_intrinsics(K0[None], width / W0, height / H0)[0]
 
 
@@ -126,12 +143,30 @@ DOMAINS: dict[str, DomainSpec] = {
             real=True,
             moving_cars=3,
         ),
+        DomainSpec(
+            "playground",
+            "pretraining only, disjoint from CUDE: open terrain, sculpture gardens, courtyards, halls and "
+            "nooks of textured primitives; 0.7-60 m; a camera of its own per sequence",
+            "playground",
+            fx_rel=0.6,
+            fy_rel=0.6 * 640 / 192,
+            eval_max_depth=80.0,
+            camera_height=(0.5, 2.5),
+            speed=(0.06, 1.0),
+            stop_prob=0.25,
+            weathers=(("sun", 0.45), ("overcast", 0.3), ("haze", 0.25)),
+            real=False,
+            moving_cars=1,
+            fx_rel_range=(0.45, 0.75),
+        ),
     )
 }
 
 #: The paper's CUDE-4 task order; CUDE-5 appends ddad.
 CUDE4 = ("vkitti2", "kitti", "nyuv2", "cityscapes")
 CUDE5 = (*CUDE4, "ddad")
+#: Domains for encoder pretraining only (never a CUDE task; scenes, materials and cameras of their own).
+PRETRAIN = ("playground",)
 
 
 def get_domain(name: str) -> DomainSpec:

@@ -64,9 +64,11 @@ def preview(
     frames: int = 3,
     scale: int | None = None,
     domains: list[str] | None = None,
+    per_row: int | None = None,
 ) -> Path:
     """Write a contact sheet PNG: per domain under ``root``, the middle frame of ``frames`` sequences (test
-    split first, then train), RGB above colour-mapped depth."""
+    split first, then train), RGB above colour-mapped depth; at most ``per_row`` sequences per row (default:
+    one row per domain)."""
     from data_synth.io import load_manifest, load_sequence
 
     root = Path(root)
@@ -78,7 +80,9 @@ def preview(
             continue
         files = sorted(entry["files"], key=lambda f: (not f.startswith("test"), f))[:frames]
         if files:
-            rows.append((name, [load_sequence(root / name / f) for f in files]))
+            seqs = [load_sequence(root / name / f) for f in files]
+            n = per_row or len(seqs)
+            rows += [(name, seqs[i : i + n]) for i in range(0, len(seqs), n)]
     if not rows:
         raise ValueError(f"{root}: no rendered sequences to preview")
     if scale is None:

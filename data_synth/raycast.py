@@ -213,12 +213,15 @@ def screen_bboxes(
 
 def _hit_box(o, dx: np.ndarray, dy: np.ndarray, dz: np.ndarray, half) -> np.ndarray:
     tn = tf = None
-    for oa, da, h in zip(o, (dx, dy, dz), half):
-        inv = 1.0 / da
-        t1 = np.asarray(-h - oa, np.float32) * inv
-        t2 = np.asarray(h - oa, np.float32) * inv
-        lo, hi = np.minimum(t1, t2), np.maximum(t1, t2)
-        tn, tf = (lo, hi) if tn is None else (np.maximum(tn, lo), np.minimum(tf, hi))
+    # a local direction component can round to exactly 0 (world components are kept off 0, rotated ones not):
+    # 1 / 0 = inf is the right slab bound for a ray parallel to the slab, so only the warning is silenced
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for oa, da, h in zip(o, (dx, dy, dz), half):
+            inv = 1.0 / da
+            t1 = np.asarray(-h - oa, np.float32) * inv
+            t2 = np.asarray(h - oa, np.float32) * inv
+            lo, hi = np.minimum(t1, t2), np.maximum(t1, t2)
+            tn, tf = (lo, hi) if tn is None else (np.maximum(tn, lo), np.minimum(tf, hi))
     return np.where((tn <= tf) & (tn > 0), tn, np.float32(np.inf))
 
 

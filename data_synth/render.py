@@ -38,6 +38,7 @@ from data_synth.raycast import (
 from data_synth.road import ZONES, StreetGround
 from data_synth.scene import Scene
 from data_synth.scene_highway import build_highway
+from data_synth.scene_playground import build_playground
 from data_synth.scene_room import build_room
 from data_synth.scene_street import build_street
 from data_synth.sensor import expose
@@ -50,7 +51,12 @@ GENERATOR_VERSION = "1.1.0"
 
 SPLITS = ("train", "test")
 KEY = 0.2  # linear "middle grey" the first frame's log-average luminance is exposed to (x Lighting.exposure)
-_BUILDERS = {"street": build_street, "room": build_room, "highway": build_highway}
+_BUILDERS = {
+    "street": build_street,
+    "room": build_room,
+    "highway": build_highway,
+    "playground": build_playground,
+}
 
 
 @dataclass(frozen=True)
@@ -222,6 +228,7 @@ def shade_samples(
                 np.stack([zeros, zeros, ones], -1),
             )
             surface(gsel, S, tex.zone_keys[0])
+            req_keys[0] = keys[rows]  # rows include the ground here: its key was only set just now
     rr, rk, rw = np.concatenate(req_rows), np.concatenate(req_keys), np.concatenate(req_w)
     rgb = tex.atlas.box(rk, *(uvh[:, rr].astype(np.float64)[:2]), uvh[2, rr], uvh[3, rr]) * rw[:, None]
     if len(rr) == M and (rr == np.arange(M)).all():
@@ -356,7 +363,7 @@ def render_sequence(
     if int(frames) < 1:
         raise ValueError(f"frames: expected >= 1, got {frames}")
     scene, noise_rng = build_scene(spec, seed, split, index, int(frames))
-    K = spec.K(H, W)
+    K = spec.K(H, W, scene.fx_rel)  # the domain's camera, or the sequence's own (playground)
     fr = frame_rays(K, H, W, quality.supersample)
     tex = SceneTextures(scene)
     T = scene.frames

@@ -52,6 +52,7 @@ class Scene:
     bonnet_material: Material | None = None
     motion: dict[int, Motion] = field(default_factory=dict)
     shadows: list[ShadowPolys] = field(default_factory=list)  # one per light (sun: one)
+    fx_rel: float | None = None  # the sequence's own focal length (fx / W), where the domain has no single K
 
     @property
     def frames(self) -> int:

@@ -38,6 +38,8 @@ SENSORS: dict[str, SensorSpec] = {
     "nyuv2": SensorSpec(0.014, 0.016, 0.6, 0.3, 0.025, (1.08, 1.0, 0.82), 0.04, 0.8, 0.9),
     "cityscapes": SensorSpec(0.007, 0.01, 0.4, 0.2, 0.015, (0.95, 1.0, 1.07), 0.02, 1.4, 0.8),
     "ddad": SensorSpec(0.007, 0.01, 0.45, 0.2, 0.015, (1.02, 1.0, 0.96), 0.02, 1.2, 1.0),
+    # pretraining: mild noise and vignetting, a small white-balance change per sequence, no blur or jitter
+    "playground": SensorSpec(0.004, 0.006, 0.0, 0.08, 0.0, (1.0, 1.0, 1.0), 0.03, 0.6, 1.05),
 }
 
 

@@ -648,6 +648,433 @@ def _gen_clouds(rng, n, m):
     return _lerp(_rgb(c0, (n, n)), c1, np.clip((c + 0.3) * 0.6 * m.contrast, 0, 1))
 
 
+# ------------------------------------------------------------------------- playground (pretraining) kinds
+# Materials of the ``playground`` domain (data_synth.scene_playground): open ground (sand, gravel, meadow,
+# cracked clay), paving (crazy paving, mosaics, hexagonal tiles, terrazzo, painted court patterns) and objects
+# (rock, marble, bronze, dressed stone, limewash, board-formed concrete, leaves, far terrain). Every kind has
+# structure at three scales at least: grain (texels), elements (stones, tesserae, leaves: 2-30 cm) and
+# metre-scale tone (patches, bands, motifs), because at 48 x 160 a ground pixel at 5-15 m covers 0.3-2 m.
+
+
+def _worley(rng, n: int, gx: int, gy: int | None = None, jitter: float = 0.9):
+    """Periodic cellular (Worley) noise: one jittered point per cell of a ``gx x gy`` grid per tile.
+
+    Returns ``(cell_id, f1, f2)`` ``(n, n)``: the nearest point's cell index and the distances (in cell
+    units) to the nearest and second-nearest point; ``f2 - f1`` is ~0 on the cell borders.
+    """
+    gy = gx if gy is None else gy
+    off = rng.uniform(0.5 - jitter / 2, 0.5 + jitter / 2, (gy, gx, 2)).astype(np.float32)
+    t = (np.arange(n, dtype=np.float32) + 0.5) / n
+    X = np.broadcast_to(t[None, :] * gx, (n, n))
+    Y = np.broadcast_to(t[:, None] * gy, (n, n))
+    cx, cy = np.floor(X).astype(np.int64), np.floor(Y).astype(np.int64)
+    f1 = np.full((n, n), np.inf, np.float32)
+    f2 = np.full((n, n), np.inf, np.float32)
+    cid = np.zeros((n, n), np.int64)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            jx, jy = cx + dx, cy + dy
+            mx, my = jx % gx, jy % gy
+            d = np.hypot(X - (jx + off[my, mx, 0]), Y - (jy + off[my, mx, 1]))
+            closer = d < f1
+            f2 = np.where(closer, f1, np.minimum(f2, d))
+            cid = np.where(closer, my * gx + mx, cid)
+            f1 = np.where(closer, d, f1)
+    return cid, f1, f2
+
+
+def _border(f1: np.ndarray, f2: np.ndarray, width: float) -> np.ndarray:
+    """Soft mask of Worley cell borders ``width`` (cell units) wide."""
+    return np.clip(1.5 - (f2 - f1) / max(width, 1e-6), 0.0, 1.0)
+
+
+def _palette(m, k: int) -> np.ndarray:
+    """``(k, 3)`` colours: the material's colours, cycled."""
+    return np.asarray([m.colours[i % len(m.colours)] for i in range(k)], np.float32)
+
+
+def _gen_sand(rng, n, m):
+    """Sand: wind ripples (~0.3 m at a 7 m tile) that meander and fade in patches, 1-3 m dune tones, grain,
+    scattered pebbles and darker damp patches."""
+    c0, c1, c2 = m.colours[:3]
+    k = m.contrast
+    t = (np.arange(n) + 0.5) / n
+    bend = 0.05 * fft_noise(rng, n, 3.0, 1, 5)
+    ripple = np.sin(2 * np.pi * (22 * (t[:, None] + bend) + 0.15 * t[None, :]))
+    ripple = np.sign(ripple) * np.abs(ripple) ** 0.5
+    amp = np.clip(0.55 + 0.6 * fft_noise(rng, n, 2.5, 1, 8), 0, 1)
+    dunes = fft_noise(rng, n, 3.0, 1, 12)
+    img = _lerp(_rgb(c0, (n, n)), c2, np.clip(0.5 + 0.4 * k * dunes, 0, 1) * 0.7)
+    img *= (1 + k * (0.09 * ripple * amp + 0.1 * fft_noise(rng, n, 0.6, 40)))[..., None]
+    damp = np.clip((fft_noise(rng, n, 3.0, 2, 10) - 0.9) * 2.0, 0, 1)
+    img = _lerp(img, c1, damp * 0.7)
+    cid, f1, _ = _worley(rng, n, 40)
+    pebble = (rng.uniform(0, 1, 40 * 40) < 0.12)[cid] & (f1 < 0.22)
+    img[pebble] *= 0.55
+    return img
+
+
+def _gen_gravel(rng, n, m):
+    """Gravel: stones (one Worley cell each, ~6 cm at a 3 m tile) of mixed tones with dark gaps, in
+    metre-scale patches of finer / coarser, lighter / darker stones, a few larger cobbles."""
+    pal = _palette(m, 4)
+    k = m.contrast
+    cid, f1, f2 = _worley(rng, n, 48)
+    mix = rng.uniform(0, 1, 48 * 48)
+    tone = (
+        pal[np.minimum((mix * 3).astype(int), 2)][cid]
+        * rng.uniform(0.7, 1.3, 48 * 48).astype(np.float32)[cid][..., None]
+    )
+    dome = np.clip(1.15 - 0.9 * f1**2, 0.4, 1.2)
+    img = tone * dome[..., None]
+    img = _lerp(img, pal[3], _border(f1, f2, 0.18) * 0.85)
+    patches = fft_noise(rng, n, 3.0, 1, 10)
+    img *= (1 + k * 0.28 * np.tanh(1.5 * patches))[..., None]
+    cid2, g1, _ = _worley(rng, n, 10)
+    big = (rng.uniform(0, 1, 100) < 0.25)[cid2] & (g1 < 0.28)
+    img[big] = (pal[1] * 1.2 * np.clip(1.1 - 4 * g1[big] ** 2, 0.5, 1.1)[:, None]).astype(np.float32)
+    return img
+
+
+def _gen_meadow(rng, n, m):
+    """Meadow / lawn: mowing stripes (1/6 tile), tussocks, clover patches, fine blades and clusters of
+    flowers in two colours."""
+    c0, c1, c2, c3 = (m.colours + m.colours[-1:] * 3)[:4]
+    k = m.contrast
+    t = (np.arange(n) + 0.5) / n
+    img = _lerp(_rgb(c0, (n, n)), c1, np.clip(0.5 + 0.45 * k * fft_noise(rng, n, 3.0, 1, 16), 0, 1))
+    stripes = np.where(np.mod(t * 6, 1) < 0.5, 1.0, -1.0)[:, None] * np.ones((1, n))
+    img *= (1 + k * (0.1 * stripes + 0.2 * fft_noise(rng, n, 0.5, 48) + 0.15 * fft_noise(rng, n, 2, 6, 48)))[
+        ..., None
+    ]
+    cid, f1, _ = _worley(rng, n, 64)
+    cluster = fft_noise(rng, n, 3.0, 2, 12) > 0.6
+    pick = rng.uniform(0, 1, 64 * 64)[cid]
+    img[cluster & (f1 < 0.3) & (pick < 0.35)] = np.asarray(c2, np.float32)
+    img[cluster & (f1 < 0.3) & (pick > 0.8)] = np.asarray(c3, np.float32)
+    return img
+
+
+def _gen_clay(rng, n, m):
+    """Cracked dry clay: polygons (~0.5 m at a 5 m tile) of their own tone, dark cracks, lighter curled rims,
+    dust and grain."""
+    c0, c1, c2 = m.colours[:3]
+    k = m.contrast
+    cid, f1, f2 = _worley(rng, n, 10, jitter=1.0)
+    tone = rng.uniform(-1, 1, 100).astype(np.float32)[cid]
+    img = _lerp(_rgb(c0, (n, n)), c1, np.clip(0.5 + 0.45 * k * tone, 0, 1))
+    img *= (1 + k * (0.1 * fft_noise(rng, n, 0.8, 32) + 0.12 * fft_noise(rng, n, 2.5, 1, 8)))[..., None]
+    d = f2 - f1
+    img *= (1 + 0.18 * np.clip(1 - np.abs(d - 0.1) / 0.05, 0, 1))[..., None]
+    img = _lerp(img, c2, np.clip(1.5 - d / 0.035, 0, 1))
+    return img
+
+
+def _gen_crazy(rng, n, m):
+    """Crazy paving / flagstones: irregular stones (Worley, ~0.6 m at a 4 m tile), strong per-stone tone,
+    wide mortar joints, grain, worn and stained stones."""
+    pal = _palette(m, 3)
+    k = m.contrast
+    cid, f1, f2 = _worley(rng, n, 7, jitter=1.0)
+    u = rng.uniform(0, 1, 49).astype(np.float32) ** 1.2
+    img = _lerp(_rgb(tuple(pal[0]), (n, n)), tuple(pal[1]), np.clip(u[cid] * k, 0, 1))
+    img *= rng.uniform(0.85, 1.15, (49, 3)).astype(np.float32)[cid]
+    img *= (1 + k * (0.1 * fft_noise(rng, n, 1.0, 24) + 0.12 * fft_noise(rng, n, 2.5, 2, 16)))[..., None]
+    return _lerp(img, tuple(pal[2]), _border(f1, f2, 0.09))
+
+
+def _gen_mosaic(rng, n, m, motif="rings"):
+    """Mosaic of square tesserae (40 per tile side) with thin grout; colours from a large motif (concentric
+    rings around the tile centre, or wavy bands) in four colours, per-tessera jitter and a few misfits."""
+    pal = _palette(m, 5)
+    g = 40
+    cid, fx, fy = _cells(n, g, g)
+    cx = (np.arange(g * g) % g + 0.5) / g
+    cy = (np.arange(g * g) // g + 0.5) / g
+    if motif == "rings":
+        r = np.hypot(cx - 0.5, cy - 0.5)
+        a = np.arctan2(cy - 0.5, cx - 0.5)
+        idx = np.floor(r * 14 + 0.6 * np.cos(6 * a)).astype(int) % 4
+    else:  # waves
+        idx = np.floor(
+            8 * cy + 0.9 * np.sin(2 * np.pi * 2 * cx) + 0.4 * np.sin(2 * np.pi * 3 * cx + 1)
+        ).astype(int)
+        idx = idx % 4
+    misfit = rng.uniform(0, 1, g * g) < 0.05
+    idx = np.where(misfit, rng.integers(0, 4, g * g), idx)
+    col = pal[idx] * rng.uniform(0.82, 1.18, (g * g, 1)).astype(np.float32)
+    img = col[cid] * (1 + 0.06 * fft_noise(rng, n, 1.0, 32))[..., None]
+    img *= (1 + 0.1 * m.contrast * fft_noise(rng, n, 3.0, 1, 6))[..., None]
+    return _lerp(img, tuple(pal[4]), _edge(fx, fy, 0.09, 0.09))
+
+
+def _gen_hextiles(rng, n, m):
+    """Hexagonal tiles (8 x 10 per tile, slightly squashed so that the tile is periodic) in three random
+    tones with dark grout and grain."""
+    pal = _palette(m, 4)
+    nx, rows = 8, 10
+    pts = np.array(
+        [((c + 0.5 * (r % 2) + 0.25) / nx, (r + 0.5) / rows) for r in range(rows) for c in range(nx)]
+    )
+    t = (np.arange(n, dtype=np.float32) + 0.5) / n
+    X, Y = np.broadcast_to(t[None, :], (n, n)), np.broadcast_to(t[:, None], (n, n))
+    f1 = np.full((n, n), np.inf, np.float32)
+    f2 = np.full((n, n), np.inf, np.float32)
+    cid = np.zeros((n, n), np.int64)
+    sy = rows / nx / np.sqrt(3) * 2  # y distances in x units (rows are sqrt(3)/2 hex widths apart)
+    for i, (px, py) in enumerate(pts):
+        dx = np.abs(X - px)
+        dx = np.minimum(dx, 1 - dx) * nx
+        dy = np.abs(Y - py)
+        dy = np.minimum(dy, 1 - dy) * rows / sy
+        d = np.hypot(dx, dy)
+        closer = d < f1
+        f2 = np.where(closer, f1, np.minimum(f2, d))
+        cid = np.where(closer, i, cid)
+        f1 = np.where(closer, d, f1)
+    which = rng.choice(3, len(pts), p=[0.5, 0.3, 0.2])
+    col = pal[which] * rng.uniform(0.85, 1.15, (len(pts), 1)).astype(np.float32)
+    img = col[cid] * (1 + 0.08 * m.contrast * fft_noise(rng, n, 1.5, 4, 64))[..., None]
+    return _lerp(img, tuple(pal[3]), _border(f1, f2, 0.08))
+
+
+def _gen_terrazzo(rng, n, m):
+    """Terrazzo: panels (4 x 4 per tile) of their own base tone divided by light metal strips, chips of three
+    colours at two sizes, polishing mottle."""
+    pal = _palette(m, 5)
+    k = m.contrast
+    cid, fx, fy = _cells(n, 4, 4)
+    img = _lerp(_rgb(tuple(pal[0]), (n, n)), tuple(pal[1]), rng.uniform(0, 1, 16).astype(np.float32)[cid] * k)
+    img *= (1 + 0.08 * fft_noise(rng, n, 2.5, 1, 32))[..., None]
+    for g, dens, size in ((36, 0.5, 0.32), (14, 0.3, 0.3)):
+        c2, f1, _ = _worley(rng, n, g, jitter=1.0)
+        chip = (rng.uniform(0, 1, g * g) < dens)[c2] & (f1 < size)
+        which = rng.integers(1, 4, g * g)[c2]
+        for j in (1, 2, 3):
+            sel = chip & (which == j)
+            img[sel] = pal[(j + 1) % 5] * (0.8 + 0.4 * rng.uniform())
+    return _lerp(img, tuple(pal[4]), _edge(fx, fy, 0.012, 0.012))
+
+
+def _gen_pattern(rng, n, m, motif="rings"):
+    """Painted patterns (court paint, murals, painted sculptures): a motif in up to three paint colours over
+    a worn base (fourth colour): target ``rings``, ``chevron``, ``stripes`` (diagonal, varying widths),
+    ``dots`` (large polka dots), ``checker`` (random tones) or ``waves``; wear and grain at two scales."""
+    pal = _palette(m, 4)
+    t = (np.arange(n) + 0.5) / n
+    X, Y = np.meshgrid(t, t)
+    if motif == "rings":
+        d = np.full((n, n), np.inf)
+        for cx, cy in rng.uniform(0, 1, (3, 2)):
+            dx, dy = np.abs(X - cx), np.abs(Y - cy)
+            d = np.minimum(d, np.hypot(np.minimum(dx, 1 - dx), np.minimum(dy, 1 - dy)))
+        idx = np.floor(d * 16).astype(int) % 3
+    elif motif == "chevron":
+        idx = np.floor(12 * (Y + 0.16 * np.abs(np.mod(4 * X, 1) - 0.5))).astype(int) % 3
+    elif motif == "stripes":
+        edges = np.sort(rng.uniform(0, 1, 9))
+        idx = np.searchsorted(edges, np.mod(X + Y, 1.0)) % 3
+    elif motif == "dots":
+        cid, f1, _ = _worley(rng, n, 6, jitter=0.25)
+        idx = np.where(f1 < 0.3, 1 + rng.integers(0, 2, 36)[cid], 0)
+    elif motif == "checker":
+        g = 6
+        cid, _, _ = _cells(n, g, g)
+        idx = rng.integers(0, 3, g * g)[cid]
+    else:  # waves
+        idx = (
+            np.floor(9 * Y + 0.8 * np.sin(2 * np.pi * 2 * X) + 0.3 * np.sin(2 * np.pi * 5 * X)).astype(int)
+            % 3
+        )
+    img = pal[idx]
+    img *= (1 + 0.06 * fft_noise(rng, n, 1.0, 32) + 0.06 * fft_noise(rng, n, 2.5, 2, 16))[..., None]
+    wear = np.clip((fft_noise(rng, n, 2.0, 2, 48) - 1.1) * 1.5, 0, 1) * m.contrast
+    return _lerp(img, tuple(pal[3]), np.clip(wear, 0, 0.9))
+
+
+def _gen_rock(rng, n, m):
+    """Rock: multi-octave tone, faint strata, dark fissures (Worley borders), lichen patches with
+    speckles."""
+    c0, c1, c2, c3 = (m.colours + m.colours[-1:] * 3)[:4]
+    k = m.contrast
+    img = _lerp(_rgb(c0, (n, n)), c1, np.clip(0.5 + 0.4 * k * fft_noise(rng, n, 2.2, 1, 96), 0, 1))
+    t = (np.arange(n) + 0.5) / n
+    strata = np.sin(2 * np.pi * (10 * t[:, None] + 0.8 * fft_noise(rng, n, 3.0, 1, 6) * 0.2))
+    img *= (1 + k * (0.08 * strata + 0.12 * fft_noise(rng, n, 0.7, 24)))[..., None]
+    _, f1, f2 = _worley(rng, n, 5, jitter=1.0)
+    img = _lerp(img, c2, _border(f1, f2, 0.04) * 0.9)
+    lichen = np.clip((fft_noise(rng, n, 2.5, 3, 24) - 1.0) * 2.0, 0, 1)
+    lichen *= 0.6 + 0.4 * (fft_noise(rng, n, 0.3, 48) > 0)
+    return _lerp(img, c3, lichen * 0.8)
+
+
+def _gen_marble(rng, n, m):
+    """Marble: veins (a turbulent sine), cloudy secondary tone, cut lines between blocks (2 x 2 per
+    tile)."""
+    c0, c1, c2 = m.colours[:3]
+    t = (np.arange(n) + 0.5) / n
+    X, Y = np.meshgrid(t, t)
+    turb = fft_noise(rng, n, 2.5, 1, 16)
+    v = np.abs(np.sin(2 * np.pi * (2 * X + 3 * Y) + 2.2 * turb))
+    img = _lerp(_rgb(c0, (n, n)), c2, np.clip(0.5 + 0.5 * fft_noise(rng, n, 3.0, 1, 8), 0, 1) * 0.6)
+    img = _lerp(img, c1, np.clip(1 - v / 0.12, 0, 1) * m.contrast)
+    img = _lerp(
+        img, c1, np.clip(1 - np.abs(np.sin(2 * np.pi * (5 * X - 2 * Y) + 3 * turb)) / 0.05, 0, 1) * 0.5
+    )
+    _, fx, fy = _cells(n, 2, 2)
+    return _lerp(img, np.asarray(c1) * 0.6, _edge(fx, fy, 0.006, 0.006))
+
+
+def _gen_ashlar(rng, n, m):
+    """Dressed-stone wall: courses of varying height (6 per tile), blocks of varying length, strong
+    per-block tone, chisel grain, mortar joints."""
+    pal = _palette(m, 3)
+    k = m.contrast
+    img = np.zeros((n, n, 3), np.float32)
+    joint = np.zeros((n, n), np.float32)
+    rows = np.round(np.cumsum(rng.uniform(0.7, 1.3, 6)) / 6 * n).astype(int)
+    rows = np.concatenate([[0], rows * n // rows[-1]])
+    j = max(1, n // 160)
+    for r0, r1 in itertools.pairwise(rows):
+        x0 = x = int(rng.integers(0, n))
+        cuts = [x0]
+        while True:  # blocks of 0.8-2.2 course heights, wrapping around the tile
+            x += int(rng.uniform(0.8, 2.2) * (r1 - r0)) + 1
+            if x >= x0 + n - (r1 - r0) // 2:
+                cuts.append(x0 + n)
+                break
+            cuts.append(x)
+        for a, b in itertools.pairwise(cuts):
+            cols = np.arange(a, b) % n
+            img[r0:r1, cols] = _lerp(
+                np.broadcast_to(pal[0], (r1 - r0, len(cols), 3)).copy(),
+                tuple(pal[1]),
+                np.full((r1 - r0, len(cols)), rng.uniform(0, 1) * k),
+            )
+            joint[r0:r1, cols[: j + 1]] = 1
+        joint[r0 : r0 + j + 1] = 1
+    img *= (1 + k * (0.1 * fft_noise(rng, n, 0.8, 24) + 0.08 * fft_noise(rng, n, 2.5, 2, 16)))[..., None]
+    return _lerp(img, tuple(pal[2]), joint)
+
+
+def _gen_limewash(rng, n, m):
+    """Limewashed wall: blotchy wash at 0.5-3 m, vertical drip streaks, flaking patches showing the
+    undercoat (third colour), fine grain."""
+    c0, c1, c2 = m.colours[:3]
+    k = m.contrast
+    img = _lerp(_rgb(c0, (n, n)), c1, np.clip(0.5 + 0.45 * k * fft_noise(rng, n, 3.0, 1, 12), 0, 1))
+    img *= (
+        1 + k * (0.12 * fft_noise(rng, n, 2.0, 2, 64, stretch=(1.0, 8.0)) + 0.06 * fft_noise(rng, n, 0.8, 32))
+    )[..., None]
+    flake = np.clip((fft_noise(rng, n, 2.0, 3, 48) - 1.4) * 3.0, 0, 1)
+    return _lerp(img, c2, flake)
+
+
+def _gen_boardform(rng, n, m):
+    """Board-formed concrete: horizontal board imprints (16 per tile) of their own tone with grain along the
+    boards, seams, tie holes, patches at the metre scale."""
+    c0, c1, c2 = m.colours[:3]
+    k = m.contrast
+    t = (np.arange(n) + 0.5) / n
+    board = np.minimum((t * 16).astype(int), 15)
+    tone = rng.uniform(-1, 1, 16).astype(np.float32)[board][:, None] * np.ones((1, n), np.float32)
+    img = _lerp(_rgb(c0, (n, n)), c1, np.clip(0.5 + 0.4 * k * tone, 0, 1))
+    img *= (
+        1
+        + k * (0.08 * fft_noise(rng, n, 1.5, 2, 128, stretch=(8.0, 1.0)) + 0.1 * fft_noise(rng, n, 3.0, 1, 8))
+    )[..., None]
+    seam = np.clip(1.5 - np.minimum(np.mod(t * 16, 1), 1 - np.mod(t * 16, 1)) / 0.03, 0, 1)[
+        :, None
+    ] * np.ones((1, n))
+    img = _lerp(img, c2, seam * 0.7)
+    _, fx, fy = _cells(n, 4, 4)
+    holes = np.hypot(fx - 0.5, fy - 0.5) < 0.05
+    img[holes] = np.asarray(c2, np.float32) * 0.6
+    return img
+
+
+def _gen_leaves(rng, n, m):
+    """Clipped foliage (hedges, topiary): leaves (Worley cells, ~4 cm at a 1.6 m tile) of varying tone, dark
+    gaps, clumps of light and shade at 0.2-1 m."""
+    c0, c1, c2 = m.colours[:3]
+    cid, f1, _ = _worley(rng, n, 40, jitter=1.0)
+    tone = rng.uniform(0, 1, 1600).astype(np.float32)[cid]
+    img = _lerp(_rgb(c0, (n, n)), c1, tone * m.contrast)
+    img *= np.clip(1.25 - 0.8 * f1, 0.4, 1.2)[..., None]
+    img *= (1 + 0.35 * np.tanh(1.5 * fft_noise(rng, n, 2.5, 2, 16)))[..., None]
+    return _lerp(img, c2, np.clip((f1 - 0.55) * 5, 0, 1))
+
+
+def _gen_terrain(rng, n, m):
+    """Far terrain (hills): a patchwork of fields / meadows / scrub (Voronoi, ~6 per tile side) in four
+    tones, dark hedgerows between them, woods (dark noisy blobs)."""
+    pal = _palette(m, 4)
+    cid, f1, f2 = _worley(rng, n, 6, jitter=1.0)
+    col = pal[rng.integers(0, 3, 36)][cid] * rng.uniform(0.8, 1.2, (36, 1)).astype(np.float32)[cid]
+    img = col * (1 + 0.12 * fft_noise(rng, n, 1.5, 4, 64))[..., None]
+    img = _lerp(img, tuple(pal[3]), _border(f1, f2, 0.05))
+    wood = np.clip((fft_noise(rng, n, 2.5, 2, 24) - 0.9) * 2, 0, 1)
+    return _lerp(img, tuple(pal[3] * 1.2), wood * (0.7 + 0.3 * (fft_noise(rng, n, 0.5, 64) > 0)))
+
+
+def _gen_coffers(rng, n, m):
+    """Coffered ceiling: a 4 x 4 grid of recessed panels (darker, bevelled rims), ribs of the first colour,
+    stained plaster."""
+    c0, c1, c2 = m.colours[:3]
+    cid, fx, fy = _cells(n, 4, 4)
+    img = _lerp(_rgb(c0, (n, n)), c1, np.clip(0.5 + 0.4 * fft_noise(rng, n, 2.5, 1, 16), 0, 1) * 0.5)
+    dx, dy = np.minimum(fx, 1 - fx), np.minimum(fy, 1 - fy)
+    d = np.minimum(dx, dy)
+    img = _lerp(img, c1, (d > 0.12).astype(np.float32) * 0.8)
+    img = _lerp(img, c2, np.clip(1 - np.abs(d - 0.12) / 0.02, 0, 1))
+    return (
+        img
+        * (1 + 0.08 * fft_noise(rng, n, 0.8, 32) + 0.1 * rng.uniform(-1, 1, 16).astype(np.float32)[cid])[
+            ..., None
+        ]
+    )
+
+
+def _gen_patina(rng, n, m):
+    """Bronze with patina: metal tone, green-blue patina patches and vertical run-off streaks, dark
+    pits."""
+    c0, c1, c2 = m.colours[:3]
+    img = _lerp(
+        _rgb(c0, (n, n)), np.asarray(c0) * 0.6, np.clip(0.5 + 0.4 * fft_noise(rng, n, 2.0, 2, 48), 0, 1)
+    )
+    pat = np.clip(
+        (fft_noise(rng, n, 2.5, 1, 24) + 0.4 * fft_noise(rng, n, 1.5, 2, 64, stretch=(1.0, 6.0))) * 0.9, 0, 1
+    )
+    img = _lerp(img, c1, pat * m.contrast)
+    return _lerp(img, c2, np.clip((fft_noise(rng, n, 0.3, 64) - 2.0) * 2, 0, 1))
+
+
+PLAYGROUND_GENERATORS = {
+    "sand": _gen_sand,
+    "gravel": _gen_gravel,
+    "meadow": _gen_meadow,
+    "clay": _gen_clay,
+    "crazy": _gen_crazy,
+    "mosaic_rings": functools.partial(_gen_mosaic, motif="rings"),
+    "mosaic_waves": functools.partial(_gen_mosaic, motif="waves"),
+    "hextiles": _gen_hextiles,
+    "terrazzo": _gen_terrazzo,
+    **{
+        f"pattern_{k}": functools.partial(_gen_pattern, motif=k)
+        for k in ("rings", "chevron", "stripes", "dots", "checker", "waves")
+    },
+    "rock": _gen_rock,
+    "marble": _gen_marble,
+    "ashlar": _gen_ashlar,
+    "limewash": _gen_limewash,
+    "boardform": _gen_boardform,
+    "leaves": _gen_leaves,
+    "terrain": _gen_terrain,
+    "coffers": _gen_coffers,
+    "patina": _gen_patina,
+}
+
+
 GENERATORS = {
     "asphalt": _gen_asphalt,
     "paving": _gen_paving,
@@ -680,6 +1107,7 @@ GENERATORS = {
     "cement": _gen_cement,
     "kerbstones": _gen_kerbstones,
     "setts": _gen_setts,
+    **PLAYGROUND_GENERATORS,
 }
 
 

@@ -188,3 +188,114 @@ def handheld(plan: WalkPlan, frames: int, rng: np.random.Generator, height: floa
         R = camera_rotation(yaw[i] + jr[i, 0], pitch[i] + jr[i, 1], roll[i] + jr[i, 2])
         poses[i] = pose(R, np.array([xz[i, 0], y[i], xz[i, 1]]) + jt[i])
     return poses
+
+
+#: Sway wavelengths of a :class:`Wander` are fractions of this many frames' walk in shorter sequences.
+SWAY_FRAMES = 29.0
+
+
+@dataclass(frozen=True)
+class Wander:
+    """A walk or slow drive over open ground (the playground domain): along a circular arc from ``start``
+    (``(x, z)``) with initial direction ``heading`` (yaw, radians), turning ``turn_rate`` radians per frame at
+    the cruise speed (``turn_rate / cruise`` per metre), so that the turn per frame does not depend on the
+    speed chosen later.
+
+    ``unit_s`` ``(T,)``: the distance walked at a cruise speed of 1 m/frame (a :func:`speed_profile`, with
+    exact zeros during a stop); the sequence at cruise ``v`` walks ``v * unit_s``. The view looks ``look``
+    radians off the walking direction (forward or diagonal motion), with a slow yaw sway; pitch, roll, a
+    lateral sway and a vertical bob are functions of the distance walked (a stop keeps its pose), their
+    wavelengths fractions of the cruise distance of the sequence's frames (at least :data:`SWAY_FRAMES`, so
+    that a short sequence does not sway faster). The paths of different speeds are scaled copies of each
+    other, so :meth:`path_union` bounds every speed in a range before the speed is known.
+    """
+
+    start: np.ndarray
+    heading: float
+    turn_rate: float
+    unit_s: np.ndarray
+    look: float
+    pitch: float
+    sway: np.ndarray  # amplitudes: yaw (rad), pitch (rad), roll (rad), lateral (m), bob (m)
+    wavelength: np.ndarray  # per sway, in units of the cruise distance of max(T - 1, SWAY_FRAMES) frames
+    phase: np.ndarray
+
+    def centre(self, s: np.ndarray, cruise: float) -> np.ndarray:
+        """``(len(s), 2)`` camera ``(x, z)`` after walking ``s`` metres at cruise speed ``cruise`` (without
+        the lateral sway)."""
+        s = np.asarray(s, np.float64)
+        k = self.turn_rate / max(cruise, 1e-9)
+        h0 = self.heading
+        if abs(k) < 1e-9:
+            return self.start + s[:, None] * np.array([np.sin(h0), np.cos(h0)])
+        h = h0 + k * s
+        return self.start + np.stack([(np.cos(h0) - np.cos(h)) / k, (np.sin(h) - np.sin(h0)) / k], -1)
+
+    def path_union(self, cruises: np.ndarray, step: float = 0.1) -> np.ndarray:
+        """Points every ``step`` metres along the paths of every cruise speed in ``cruises``, ``(N, 2)``."""
+        pts = []
+        for c in cruises:
+            L = c * float(self.unit_s[-1])
+            pts.append(self.centre(np.linspace(0.0, L, max(int(np.ceil(L / step)) + 1, 2)), c))
+        return np.concatenate(pts)
+
+    def poses(self, cruise: float, height: float) -> np.ndarray:
+        """Camera-to-world poses ``(T, 4, 4)`` at cruise speed ``cruise`` m/frame, ``height`` m above the
+        ground."""
+        # every quantity is computed once per distinct distance: a stop then repeats the pose *exactly* (a
+        # vectorised sin / cos may round the same input differently at different positions of an array)
+        s, frame = np.unique(cruise * self.unit_s, return_inverse=True)
+        span = max(cruise, 1e-9) * max(len(self.unit_s) - 1.0, SWAY_FRAMES)
+        w = np.sin(2 * np.pi * s[:, None] / (self.wavelength * span) + self.phase)  # (S, 5)
+        xz = self.centre(s, cruise)
+        h = self.heading + self.turn_rate / max(cruise, 1e-9) * s
+        xz = xz + (self.sway[3] * w[:, 3])[:, None] * np.stack([np.cos(h), -np.sin(h)], -1)
+        yaw = h + self.look + self.sway[0] * w[:, 0]
+        pitch = self.pitch + self.sway[1] * w[:, 1]
+        roll = self.sway[2] * w[:, 2]
+        y = -height + self.sway[4] * w[:, 4]
+        out = np.zeros((len(s), 4, 4))
+        for i in range(len(s)):
+            out[i] = pose(camera_rotation(yaw[i], pitch[i], roll[i]), np.array([xz[i, 0], y[i], xz[i, 1]]))
+        return out[frame]
+
+
+def plan_wander(
+    rng: np.random.Generator,
+    frames: int,
+    stop_prob: float,
+    start: tuple[float, float] = (0.0, 0.0),
+    heading: float = 0.0,
+    pitch: tuple[float, float] = (-2.0, 8.0),
+) -> Wander:
+    """A :class:`Wander`: turning 0.1-0.8 deg/frame (either way), half of the sequences diagonal (the view
+    8-28 deg off the walking direction, else within 5 deg), looking ``pitch`` degrees down (a range), yaw sway
+    0.2-1 deg, pitch sway 0.2-0.8 deg, roll 0.2-1.5 deg (wavelengths 0.8-2 x the walk of the sequence, of 29
+    frames at least: with the turn the view rotates ~0.1-1 deg/frame), lateral sway up to 4 cm, bob up to
+    1.5 cm; a stop with probability ``stop_prob`` (:func:`speed_profile`)."""
+    turn_rate = np.radians(rng.uniform(0.1, 0.8)) * rng.choice([-1.0, 1.0])
+    if rng.uniform() < 0.5:
+        look = np.radians(rng.uniform(8.0, 28.0)) * rng.choice([-1.0, 1.0])
+    else:
+        look = np.radians(rng.uniform(-5.0, 5.0))
+    unit_s = np.concatenate([[0.0], np.cumsum(speed_profile(frames, 1.0, rng, stop_prob))])
+    sway = np.array(
+        [
+            np.radians(rng.uniform(0.2, 1.0)),
+            np.radians(rng.uniform(0.2, 0.8)),
+            np.radians(rng.uniform(0.2, 1.5)),
+            rng.uniform(0.0, 0.04),
+            rng.uniform(0.0, 0.015),
+        ]
+    )
+    return Wander(
+        np.asarray(start, np.float64),
+        float(heading),
+        float(turn_rate),
+        unit_s,
+        float(look),
+        float(np.radians(rng.uniform(*pitch))),
+        sway,
+        rng.uniform(0.8, 2.0, 5),
+        rng.uniform(0, 2 * np.pi, 5),
+    )

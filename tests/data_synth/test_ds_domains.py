@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from data_synth import CUDE4, CUDE5, DOMAINS, SKY_DEPTH, get_domain
+from data_synth import CUDE4, CUDE5, DOMAINS, PRETRAIN, SKY_DEPTH, get_domain
 from data_synth.domains import check_size
 from minidepthcl.reference.camera import scale_intrinsics
 
@@ -15,10 +15,10 @@ from minidepthcl.reference.camera import scale_intrinsics
 def test_cude_orders():
     assert CUDE4 == ("vkitti2", "kitti", "nyuv2", "cityscapes")
     assert CUDE5 == (*CUDE4, "ddad")
-    assert set(DOMAINS) == set(CUDE5)
+    assert set(DOMAINS) == set(CUDE5) | set(PRETRAIN) and not set(CUDE5) & set(PRETRAIN)
 
 
-@pytest.mark.parametrize("name", list(DOMAINS))
+@pytest.mark.parametrize("name", list(CUDE5))  # playground: a K per sequence (test_ds_playground)
 def test_intrinsics_scale_with_size(name):
     spec = get_domain(name)
     K = spec.K(192, 640)
@@ -45,6 +45,7 @@ def test_evaluation_ranges():
         "nyuv2": 10.0,
         "cityscapes": 80.0,
         "ddad": 200.0,
+        "playground": 80.0,
     }
     assert all(d.eval_min_depth == 1e-3 for d in DOMAINS.values())
     assert SKY_DEPTH > max(d.eval_max_depth for d in DOMAINS.values())
@@ -73,7 +74,7 @@ def test_arrays_and_masks(name, tiny):
     T, H, W = seq["depth"].shape
     assert seq["rgb"].shape == (T, H, W, 3) and seq["rgb"].dtype == np.uint8
     assert seq["depth"].dtype == np.float32 and (seq["depth"] > 0).all() and (seq["depth"] <= SKY_DEPTH).all()
-    np.testing.assert_allclose(seq["K"], spec.K(H, W))
+    np.testing.assert_allclose(seq["K"], spec.K(H, W, seq["K"][0, 0] / W if spec.fx_rel_range else None))
     sky = seq["depth"] == SKY_DEPTH
     valid = seq["valid"]
     assert not (valid & sky).any() and not (valid & seq["ego"]).any()

@@ -15,7 +15,14 @@ from minidepthcl.reference.camera import backproject
 SIZE, FRAMES = (24, 80), 5
 
 # clean (no sensor noise) vs "real" domains; mean |error| of images in [0, 1] on checked pixels
-MAX_WARP = {"vkitti2": 0.015, "kitti": 0.025, "nyuv2": 0.025, "cityscapes": 0.025, "ddad": 0.025}
+MAX_WARP = {
+    "vkitti2": 0.015,
+    "kitti": 0.025,
+    "nyuv2": 0.025,
+    "cityscapes": 0.025,
+    "ddad": 0.025,
+    "playground": 0.02,
+}
 
 
 @pytest.mark.parametrize("domain", list(DOMAINS))
