@@ -155,12 +155,10 @@ METHODS: dict[str, MethodConfig] = {
 
 
 def _preset_tiny() -> dict[str, Any]:
-    # The from-scratch recipe of benchmarks/learnability.py (README "Learnability"): a 3 m initial depth and
-    # the full pose-translation scale stop the early scale collapse; lr 3e-4 with a 50-step warm-up shortens
-    # the inverted-depth phases seen at 1e-4.
+    # The recipe of benchmarks/learnability.py (README "Learnability"; the model side in models/presets.py):
+    # lr 3e-4 with a 50-step warm-up shortens the inverted-depth phases seen at 1e-4.
     return {
         "data": {"n_train_sequences": 12, "n_test_sequences": 4, "frames": 30},
-        "model": {"init_depth": 3.0, "translation_scale": 1.0},
         "train": {"epochs_per_task": 12, "lr": 3e-4, "warmup_steps": 50},
         "method": {"ema_horizon": 0.67},
         "checkpoint_every": 200,

@@ -96,6 +96,11 @@ class ModelConfig:
 #: output scales (x0.01 translation stayed ~40x too small within 1000 steps; indoor rotation was learned only
 #: with x0.1). The learnability issue settles these; change them here, with the reason.
 _CPU_POSE = {"rotation_scale": 0.1, "translation_scale": 0.1, "pair_order": "temporal", "invert_past": True}
+#: benchmarks/learnability.py (README "Learnability"): with x0.1 translation and the 0.2 m initial depth of
+#: plain init, the scale collapsed within the first epoch (predicted depth at the 0.1 m floor, translation
+#: ~4x too small) on 2 of 4 domains; a 3 m initial depth and x1 translation keep it (depth median 2.9-3.3 m,
+#: GT / predicted translation 0.75-4 over the 4 domains); with config.py's lr, kitti abs_rel 0.393 -> 0.296.
+_CPU_SCALE = {"translation_scale": 1.0, "init_depth": 3.0}
 
 PRESETS: dict[str, ModelConfig] = {
     # Seconds-long end-to-end tests: narrowest sensible networks, the data's 48x160.
@@ -104,7 +109,12 @@ PRESETS: dict[str, ModelConfig] = {
     ),
     # CPU training (PROTOTYPE.md's 16-32-64-128 BN-ResNet encoders) at 48x160.
     "tiny": ModelConfig(
-        width=0.25, decoder_width=0.5, pose_width=0.25, image_height=48, image_width=160, **_CPU_POSE
+        width=0.25,
+        decoder_width=0.5,
+        pose_width=0.25,
+        image_height=48,
+        image_width=160,
+        **{**_CPU_POSE, **_CPU_SCALE},
     ),
     # The paper (Supplementary): ResNet-18 encoders, monodepth2 decoders, 640x192, x0.01 pose outputs.
     "paper": ModelConfig(),
