@@ -8,8 +8,8 @@ import numpy as np
 
 from data_synth.raycast import Bonnet, PrimBuilder, Prims, Room
 from data_synth.road import StreetGround
-from data_synth.sensor import SensorSpec, SensorState
-from data_synth.shading import Lighting, ShadowPolys
+from data_synth.sensor import SENSORS, SensorSpec, SensorState, sensor_state
+from data_synth.shading import Lighting, ShadowPolys, shadow_polygons
 from data_synth.textures import Material
 
 
@@ -66,6 +66,45 @@ class Scene:
         for i, m in self.motion.items():
             centre[i], yaw[i] = m.centre[t], m.yaw[t]
         return self.prims.moved(centre, yaw)
+
+
+def driving_scene(
+    domain: str,
+    weather: str,
+    pb: PrimBuilder,
+    mt: MaterialTable,
+    poses: np.ndarray,
+    lighting: Lighting,
+    frames: int,
+    rng: np.random.Generator,
+    ground: StreetGround,
+    motion: dict[int, Motion],
+) -> Scene:
+    """The finished Scene of a driving domain (street, highway): the built primitives, the domain's sensor
+    and, under a shadow-casting sun, the ground shadows of the static casters.
+
+    One place for the last step both road generators share. ``sensor_state`` draws from ``rng`` here, after
+    all geometry: the order of the draws fixes the rendered data.
+    """
+    prims = pb.build()
+    sensor = SENSORS[domain]
+    scene = Scene(
+        domain,
+        weather,
+        prims,
+        mt.items,
+        poses,
+        lighting,
+        sensor,
+        sensor_state(sensor, frames, rng),
+        ground=ground,
+        motion=motion,
+    )
+    if lighting.shadows:
+        scene.shadows = [
+            shadow_polygons(prims, sun=np.asarray(lighting.sun), penumbra=0.015, only=~prims.moving)
+        ]
+    return scene
 
 
 def add_car(

@@ -9,9 +9,8 @@ from data_synth.domains import DomainSpec
 from data_synth.looks import LOOKS
 from data_synth.raycast import PrimBuilder
 from data_synth.road import Marking, Road, StreetGround, street_decals
-from data_synth.scene import MaterialTable, Motion, Scene, add_car
-from data_synth.sensor import SENSORS, sensor_state
-from data_synth.shading import outdoor_lighting, shadow_polygons
+from data_synth.scene import MaterialTable, Motion, Scene, add_car, driving_scene
+from data_synth.shading import outdoor_lighting
 from data_synth.trajectories import driving
 
 AHEAD = 420.0
@@ -179,21 +178,4 @@ def build_highway(spec: DomainSpec, rng: np.random.Generator, frames: int) -> Sc
         motion[cab] = Motion(
             np.stack([x + off * np.sin(yaws), np.full(frames, cy), z + off * np.cos(yaws)], -1), yaws
         )
-    prims = pb.build()
-    scene = Scene(
-        spec.name,
-        weather,
-        prims,
-        mt.items,
-        poses,
-        lighting,
-        SENSORS[spec.name],
-        sensor_state(SENSORS[spec.name], frames, rng),
-        ground=ground,
-        motion=motion,
-    )
-    if lighting.shadows:
-        scene.shadows = [
-            shadow_polygons(prims, sun=np.asarray(lighting.sun), penumbra=0.015, only=~prims.moving)
-        ]
-    return scene
+    return driving_scene(spec.name, weather, pb, mt, poses, lighting, frames, rng, ground, motion)

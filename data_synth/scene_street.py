@@ -16,9 +16,8 @@ from data_synth.domains import DomainSpec
 from data_synth.looks import LOOKS
 from data_synth.raycast import Bonnet, PrimBuilder
 from data_synth.road import Crossing, Marking, Road, StreetGround, street_decals
-from data_synth.scene import MaterialTable, Motion, Scene, add_car
-from data_synth.sensor import SENSORS, sensor_state
-from data_synth.shading import outdoor_lighting, shadow_polygons
+from data_synth.scene import MaterialTable, Motion, Scene, add_car, driving_scene
+from data_synth.shading import outdoor_lighting
 from data_synth.trajectories import driving
 
 Range = tuple[float, float]
@@ -176,26 +175,10 @@ def build_street(spec: DomainSpec, rng: np.random.Generator, frames: int) -> Sce
         )
 
     motion = _moving_cars(pb, mt, rng, road, look, spec, lanes, lw, frames, float(s_cam[-1]))
-    prims = pb.build()
-    scene = Scene(
-        spec.name,
-        weather,
-        prims,
-        mt.items,
-        poses,
-        lighting,
-        SENSORS[spec.name],
-        sensor_state(SENSORS[spec.name], frames, rng),
-        ground=ground,
-        motion=motion,
-    )
+    scene = driving_scene(spec.name, weather, pb, mt, poses, lighting, frames, rng, ground, motion)
     if spec.bonnet:
         scene.bonnet = Bonnet(y0=0.42, z0=2.0, slope=0.08, z_front=2.6, curve=0.35, half_width=1.2)
         scene.bonnet_material = look["bonnet"][0]
-    if lighting.shadows:
-        scene.shadows = [
-            shadow_polygons(prims, sun=np.asarray(lighting.sun), penumbra=0.015, only=~prims.moving)
-        ]
     return scene
 
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 import json
 import re
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -38,11 +39,11 @@ from minidepthcl.data.real.common import (
     RealSample,
     RealTask,
     SampleCollector,
-    bad_line,
     check_size_arg,
     crop_resize_dense_depth,
+    match_split_line,
+    neighbour_frames,
     read_png16,
-    read_split_lines,
 )
 from minidepthcl.data.tasks import EVAL_SETTINGS, EvalSettings
 from minidepthcl.errors import DataError
@@ -77,10 +78,8 @@ def parse_split_line(line: str) -> CityscapesLine:
     >>> parse_split_line("train/aachen/aachen_000116_000024_leftImg8bit.png").frame
     24
     """
-    m = _PATH.fullmatch(line.strip())
-    if m is None:
-        raise ValueError(EXPECTED)
-    return CityscapesLine(m["split"], m["city"], m["seq"], int(m["frame"]), line.strip())
+    m = match_split_line(line, _PATH, expected=EXPECTED)
+    return CityscapesLine(m["split"], m["city"], m["seq"], int(m["frame"]), m.string)
 
 
 @dataclass(frozen=True)
@@ -180,14 +179,9 @@ def load_cityscapes_task(
         raise DataError(f"cityscapes: crop_bottom: expected a fraction in [0, 1), got {crop_bottom!r}")
     cut = int(np.floor(crop_bottom * H0 + 0.5))
     region = (0, 0, H0 - cut, W0) if cut else None
-    with_depth = split == "test"
     collector = SampleCollector("cityscapes", split_file, split, missing_sources)
     cameras: dict[Path, CityscapesCamera] = {}
-    for line_no, line in read_split_lines(split_file, "cityscapes"):
-        try:
-            rec = parse_split_line(line)
-        except ValueError as exc:
-            raise bad_line("cityscapes", split_file, line_no, line, str(exc)) from None
+    for line_no, rec in collector.records(parse_split_line):
         camera_dir = root / "camera" / rec.split / rec.city
         camera_path = find_camera_file(camera_dir, rec, collector.files)
         if camera_path is None:
@@ -200,23 +194,14 @@ def load_cityscapes_task(
             cameras[camera_path] = read_camera(camera_path)
         camera = cameras[camera_path]
         gt = None
-        if with_depth:
+        if collector.with_depth:
             gt = (_disparity_file(collector, root, rec, line_no), float(camera.K[0, 0]), camera.baseline)
         target = root / image_dir / rec.path
-        collector.add(
-            line_no,
-            target,
-            target.with_name(rec.name(rec.frame - 1, "leftImg8bit")) if rec.frame > 0 else None,
-            target.with_name(rec.name(rec.frame + 1, "leftImg8bit")),
-            K=camera.K,
-            native_size=native,
-            region=region,
-            gt=gt,
-        )
-    samples = collector.finish(max_samples)
+        prev, nxt = neighbour_frames(target, rec.frame, partial(rec.name, kind="leftImg8bit"))
+        collector.add(line_no, target, prev, nxt, K=camera.K, native_size=native, region=region, gt=gt)
     settings = eval_settings or EVAL_SETTINGS["cityscapes"]
-    return CityscapesTask(
-        "cityscapes", task_id, samples, size, settings, with_depth, gt_size, num_workers, collector
+    return CityscapesTask.from_collector(
+        collector, task_id, size, settings, gt_size, num_workers, max_samples
     )
 
 

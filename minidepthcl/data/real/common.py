@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Iterable
+import re
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
@@ -40,6 +41,9 @@ SPLITS = ("train", "test")
 MISSING_SOURCES = ("skip", "repeat", "error")
 #: Default policy per split: training needs real neighbours; the evaluation reads the target frame only.
 DEFAULT_MISSING_SOURCES = {"train": "skip", "test": "repeat"}
+
+_T = TypeVar("_T")
+_Task = TypeVar("_Task", bound="RealTask")
 
 
 @dataclass(frozen=True)
@@ -254,8 +258,26 @@ class SampleCollector:
         self.skipped: list[tuple[int, Path]] = []  # (line, the missing source)
         self.repeated: list[tuple[int, Path]] = []
 
+    @property
+    def with_depth(self) -> bool:
+        """Test splits carry ground-truth depth; training splits do not read it."""
+        return self.split == "test"
+
     def where(self, line_no: int) -> str:
         return f"{self.domain}: {self.split_file}:{line_no}"
+
+    def records(self, parse: Callable[[str], _T]) -> Iterator[tuple[int, _T]]:
+        """``(line number, parse(line))`` for every line of the split file.
+
+        The loop every loader runs: a ``ValueError`` of ``parse`` (the adapter's ``parse_split_line``) becomes
+        the :func:`bad_line` error, so that all adapters report a bad line the same way.
+        """
+        for line_no, line in read_split_lines(self.split_file, self.domain):
+            try:
+                rec = parse(line)
+            except ValueError as exc:
+                raise bad_line(self.domain, self.split_file, line_no, line, str(exc)) from None
+            yield line_no, rec
 
     def require(self, path: Path, line_no: int, what: str) -> Path:
         """``path`` must exist; else a DataError naming it and the split line that needs it."""
@@ -341,6 +363,30 @@ def bad_line(domain: str, split_file: Path, line_no: int, line: str, expected: s
     return DataError(f"{domain}: {split_file}:{line_no}: bad split line {line!r}; expected {expected}")
 
 
+def match_split_line(line: str, *patterns: re.Pattern[str], expected: str) -> re.Match[str]:
+    """The match of the first of ``patterns`` that matches the whole stripped ``line``.
+
+    Shared by the adapters' ``parse_split_line``: a line of another format raises ``ValueError(expected)``,
+    which :meth:`SampleCollector.records` reports with the line.
+    """
+    text = line.strip()
+    for pattern in patterns:
+        m = pattern.fullmatch(text)
+        if m is not None:
+            return m
+    raise ValueError(expected)
+
+
+def neighbour_frames(target: Path, frame: int, name: Callable[[int], str]) -> tuple[Path | None, Path | None]:
+    """The t-1 and t+1 files beside ``target``, frame ``frame``, whose files are named ``name(n)``.
+
+    Shared by the video adapters; frame -1 cannot exist (None), a missing file is left to
+    :meth:`SampleCollector.add` and its ``missing_sources`` policy.
+    """
+    prev = target.with_name(name(frame - 1)) if frame > 0 else None
+    return prev, target.with_name(name(frame + 1))
+
+
 class RealTask(TaskSource):
     """A task split read lazily from a dataset's own files: decodes only the samples a batch asks for.
 
@@ -377,6 +423,35 @@ class RealTask(TaskSource):
         self.repeated = list(collector.repeated) if collector else []
         self.num_workers = min(8, os.cpu_count() or 1) if num_workers is None else int(num_workers)
         self._executor: ThreadPoolExecutor | None = None
+
+    @classmethod
+    def from_collector(
+        cls: type[_Task],
+        collector: SampleCollector,
+        task_id: int,
+        size: tuple[int, int],
+        eval_settings: EvalSettings,
+        gt_size: tuple[int, int] | None = None,
+        num_workers: int | None = None,
+        max_samples: int | None = None,
+    ) -> _Task:
+        """The task of the samples ``collector`` gathered (the first ``max_samples``).
+
+        The last step of every loader; name and ``with_depth`` come from the collector, so they cannot
+        disagree with the samples.
+        """
+        samples = collector.finish(max_samples)
+        return cls(
+            collector.domain,
+            task_id,
+            samples,
+            size,
+            eval_settings,
+            collector.with_depth,
+            gt_size,
+            num_workers,
+            collector,
+        )
 
     def __len__(self) -> int:
         return len(self.samples)

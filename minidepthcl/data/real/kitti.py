@@ -46,10 +46,9 @@ from minidepthcl.data.real.common import (
     RealSample,
     RealTask,
     SampleCollector,
-    bad_line,
     crop_resize_sparse_depth,
+    neighbour_frames,
     read_png16,
-    read_split_lines,
     scatter_nearest,
 )
 from minidepthcl.data.tasks import EvalSettings
@@ -230,42 +229,28 @@ def load_kitti_task(
     root, split_file = Path(root), Path(split_file)
     if depth not in DEPTH_SOURCES:
         raise DataError(f"kitti: depth: expected one of {DEPTH_SOURCES}, got {depth!r}")
-    with_depth = split == "test"
     collector = SampleCollector("kitti", split_file, split, missing_sources)
     calibs: dict[str, KittiCalibration] = {}
-    for line_no, line in read_split_lines(split_file, "kitti"):
-        try:
-            rec = parse_split_line(line)
-        except ValueError as exc:
-            raise bad_line("kitti", split_file, line_no, line, str(exc)) from None
+    for line_no, rec in collector.records(parse_split_line):
         if rec.date not in calibs:
-            calibs[rec.date] = read_calibration(root / rec.date, with_depth and depth == "velodyne")
+            calibs[rec.date] = read_calibration(root / rec.date, collector.with_depth and depth == "velodyne")
         calib = calibs[rec.date]
         target = root / rec.path
         gt = None
-        if with_depth:
+        if collector.with_depth:
             gt = _gt_handle(collector, root, rec, calib, depth, annotated_root, line_no)
+        prev, nxt = neighbour_frames(target, rec.frame, "{:010d}.png".format)
         collector.add(
             line_no,
             target,
-            target.with_name(f"{rec.frame - 1:010d}.png") if rec.frame > 0 else None,
-            target.with_name(f"{rec.frame + 1:010d}.png"),
+            prev,
+            nxt,
             K=calib.P_rect[rec.camera][:, :3].copy(),
             native_size=calib.native_size[rec.camera],
             gt=gt,
         )
-    samples = collector.finish(max_samples)
-    return KittiTask(
-        "kitti",
-        task_id,
-        samples,
-        size,
-        eval_settings or KITTI_EVAL,
-        with_depth,
-        gt_size,
-        num_workers,
-        collector,
-    )
+    settings = eval_settings or KITTI_EVAL
+    return KittiTask.from_collector(collector, task_id, size, settings, gt_size, num_workers, max_samples)
 
 
 def _gt_handle(

@@ -35,11 +35,11 @@ from minidepthcl.data.real.common import (
     RealSample,
     RealTask,
     SampleCollector,
-    bad_line,
     check_size_arg,
     crop_resize_dense_depth,
+    match_split_line,
+    neighbour_frames,
     read_png16,
-    read_split_lines,
 )
 from minidepthcl.data.tasks import EVAL_SETTINGS, EvalSettings
 from minidepthcl.errors import DataError
@@ -63,6 +63,10 @@ class NYUv2Line:
     ext: str
     path: str
 
+    def name(self, frame: int) -> str:
+        """The file name of frame ``frame`` of this scene (same zero-padding and extension)."""
+        return f"{frame:0{self.digits}d}.{self.ext}"
+
 
 def parse_split_line(line: str) -> NYUv2Line:
     """Parse one NYUv2 split line; ValueError if it has another format.
@@ -72,12 +76,9 @@ def parse_split_line(line: str) -> NYUv2Line:
     >>> parse_split_line("testing/color/0638.png").frame
     638
     """
-    text = line.strip()
-    m = _TRAIN.fullmatch(text) or _TEST.fullmatch(text)
-    if m is None:
-        raise ValueError(EXPECTED)
+    m = match_split_line(line, _TRAIN, _TEST, expected=EXPECTED)
     scene = m.groupdict().get("scene")
-    return NYUv2Line(scene, int(m["frame"]), len(m["frame"]), m["ext"], text)
+    return NYUv2Line(scene, int(m["frame"]), len(m["frame"]), m["ext"], m.string)
 
 
 def decode_depth(png: np.ndarray, depth_scale: float = 1000.0) -> np.ndarray:
@@ -139,16 +140,11 @@ def load_nyuv2_task(
     if not (isinstance(depth_scale, int | float) and depth_scale > 0):
         raise DataError(f"nyuv2: depth_scale: expected a number > 0, got {depth_scale!r}")
     K = scale_intrinsics(K_NYU[None], W0 / NATIVE_SIZE[1], H0 / NATIVE_SIZE[0])[0]
-    with_depth = split == "test"
     collector = SampleCollector("nyuv2", split_file, split, missing_sources)
-    for line_no, line in read_split_lines(split_file, "nyuv2"):
-        try:
-            rec = parse_split_line(line)
-        except ValueError as exc:
-            raise bad_line("nyuv2", split_file, line_no, line, str(exc)) from None
+    for line_no, rec in collector.records(parse_split_line):
         target = root / rec.path
         if rec.scene is None:  # a labelled test image: no video around it
-            if not with_depth:
+            if not collector.with_depth:
                 raise DataError(
                     f"{collector.where(line_no)}: {rec.path} is a labelled single image without neighbouring "
                     "frames; testing/ lines belong to a test split (split='test')"
@@ -158,24 +154,12 @@ def load_nyuv2_task(
                 line_no, target, None, None, video=False, K=K, native_size=native, region=region, gt=gt
             )
             continue
-        if with_depth:
+        if collector.with_depth:
             raise DataError(
                 f"{collector.where(line_no)}: {rec.path}: NYUv2 ground truth is read for the labelled "
                 "testing/color/<id>.png images only; training/ lines belong to a training split"
             )
-
-        def frame(n: int, rec: NYUv2Line = rec, target: Path = target) -> Path | None:
-            return target.with_name(f"{n:0{rec.digits}d}.{rec.ext}") if n >= 0 else None
-
-        collector.add(
-            line_no,
-            target,
-            frame(rec.frame - 1),
-            frame(rec.frame + 1),
-            K=K,
-            native_size=native,
-            region=region,
-        )
-    samples = collector.finish(max_samples)
+        prev, nxt = neighbour_frames(target, rec.frame, rec.name)
+        collector.add(line_no, target, prev, nxt, K=K, native_size=native, region=region)
     settings = eval_settings or EVAL_SETTINGS["nyuv2"]
-    return NYUv2Task("nyuv2", task_id, samples, size, settings, with_depth, gt_size, num_workers, collector)
+    return NYUv2Task.from_collector(collector, task_id, size, settings, gt_size, num_workers, max_samples)

@@ -26,11 +26,11 @@ from minidepthcl.data.real.common import (
     RealSample,
     RealTask,
     SampleCollector,
-    bad_line,
     check_size_arg,
     crop_resize_dense_depth,
+    match_split_line,
+    neighbour_frames,
     read_png16,
-    read_split_lines,
 )
 from minidepthcl.data.tasks import EVAL_SETTINGS, EvalSettings
 from minidepthcl.errors import DataError
@@ -62,10 +62,8 @@ def parse_split_line(line: str) -> VKitti2Line:
     >>> parse_split_line("Scene01/morning/frames/rgb/Camera_0/rgb_00392.jpg").frame
     392
     """
-    m = _PATH.fullmatch(line.strip())
-    if m is None:
-        raise ValueError(EXPECTED)
-    return VKitti2Line(m["scene"], m["variation"], int(m["cam"]), int(m["frame"]), line.strip())
+    m = match_split_line(line, _PATH, expected=EXPECTED)
+    return VKitti2Line(m["scene"], m["variation"], int(m["cam"]), int(m["frame"]), m.string)
 
 
 def read_intrinsics(path: Path) -> dict[tuple[int, int], np.ndarray]:
@@ -130,14 +128,9 @@ def load_vkitti2_task(
     """
     root, split_file = Path(root), Path(split_file)
     native = check_size_arg("native_size", native_size)
-    with_depth = split == "test"
     collector = SampleCollector("vkitti2", split_file, split, missing_sources)
     intrinsics: dict[Path, dict[tuple[int, int], np.ndarray]] = {}
-    for line_no, line in read_split_lines(split_file, "vkitti2"):
-        try:
-            rec = parse_split_line(line)
-        except ValueError as exc:
-            raise bad_line("vkitti2", split_file, line_no, line, str(exc)) from None
+    for line_no, rec in collector.records(parse_split_line):
         scene_dir = root / rec.scene / rec.variation
         calib_path = scene_dir / "intrinsic.txt"
         if calib_path not in intrinsics:
@@ -150,22 +143,12 @@ def load_vkitti2_task(
             )
         target = root / rec.path
         gt = None
-        if with_depth:
+        if collector.with_depth:
             name = f"depth_{rec.frame:05d}.png"
             gt = collector.require(
                 scene_dir / "frames" / "depth" / f"Camera_{rec.camera}" / name, line_no, "depth"
             )
-        collector.add(
-            line_no,
-            target,
-            target.with_name(f"rgb_{rec.frame - 1:05d}.jpg") if rec.frame > 0 else None,
-            target.with_name(f"rgb_{rec.frame + 1:05d}.jpg"),
-            K=K,
-            native_size=native,
-            gt=gt,
-        )
-    samples = collector.finish(max_samples)
+        prev, nxt = neighbour_frames(target, rec.frame, "rgb_{:05d}.jpg".format)
+        collector.add(line_no, target, prev, nxt, K=K, native_size=native, gt=gt)
     settings = eval_settings or EVAL_SETTINGS["vkitti2"]
-    return VKitti2Task(
-        "vkitti2", task_id, samples, size, settings, with_depth, gt_size, num_workers, collector
-    )
+    return VKitti2Task.from_collector(collector, task_id, size, settings, gt_size, num_workers, max_samples)
