@@ -246,9 +246,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--joint", action="store_true", help="also train Joint on all domains (same total budget)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--out", default="benchmarks/results/learnability")
+    p.add_argument(
+        "--merge",
+        nargs="+",
+        metavar="JSON",
+        help="train nothing: combine learnability.json files of the same preset and --set (e.g. seeds run in "
+        "parallel processes) and write the outputs for all of them into --out",
+    )
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.merge:
+        return write_report(merge([json.loads(Path(f).read_text()) for f in args.merge]), out)
     base = build_config(args.preset, "nct", sets=[f"data.tasks={json.dumps(args.domains)}", *args.set])
     root = ensure_data(base)
     report: dict[str, Any] = {"preset": args.preset, "seeds": args.seeds, "set": args.set, "domains": {}}
@@ -311,12 +320,48 @@ def main(argv: list[str] | None = None) -> int:
         report["joint_summary"] = {
             n: summarize(report["joint_runs"], n, list(range(epochs))) for n in args.domains
         }
+    return write_report(report, out)
+
+
+def write_report(report: dict[str, Any], out: Path) -> int:
+    """``learnability.json``, ``learnability.md`` and ``learnability.png`` into ``out``; prints the table."""
     atomic_write_json(out / "learnability.json", report)
     md = table(report)
     atomic_write_bytes(out / "learnability.md", md.encode())
     plot(report, out / "learnability.png")
     print(md)
     return 0
+
+
+def merge(reports: list[dict[str, Any]]) -> dict[str, Any]:
+    """One report from several of the same preset and settings: runs pooled per domain, summaries redone."""
+    first = reports[0]
+    for r in reports[1:]:
+        for key in ("preset", "set", "epochs"):
+            if r[key] != first[key]:
+                raise SystemExit(f"--merge: reports differ in {key!r}: {first[key]!r} vs {r[key]!r}")
+    merged: dict[str, Any] = {k: first[k] for k in ("preset", "set", "epochs")}
+    merged["domains"], merged["seeds"] = {}, []
+    steps = secs = 0.0
+    for r in reports:
+        merged["seeds"] += [s for s in r["seeds"] if s not in merged["seeds"]]
+        for name, dom in r["domains"].items():
+            into = merged["domains"].setdefault(name, {"baselines": dom["baselines"], "runs": []})
+            into["runs"] += dom["runs"]
+            steps += sum(run["steps"] for run in dom["runs"])
+            secs += sum(run["seconds"] for run in dom["runs"])
+        if r.get("joint_runs"):
+            merged.setdefault("joint_runs", []).extend(r["joint_runs"])
+    epochs = list(range(merged["epochs"]))
+    n_runs = sum(len(d["runs"]) for d in merged["domains"].values())
+    merged["steps_per_task"] = int(steps // max(1, n_runs))
+    merged["seconds_per_step"] = secs / max(1.0, steps)
+    for name, dom in merged["domains"].items():
+        dom["summary"] = summarize(dom["runs"], name, epochs)
+    if merged.get("joint_runs"):
+        names = [n for n in merged["domains"] if any(n in r["curve"][-1] for r in merged["joint_runs"])]
+        merged["joint_summary"] = {n: summarize(merged["joint_runs"], n, epochs) for n in names}
+    return merged
 
 
 if __name__ == "__main__":
