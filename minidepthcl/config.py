@@ -187,8 +187,9 @@ PRESETS = {"smoke": _preset_smoke, "tiny": _preset_tiny, "paper": _preset_paper}
 PRETRAIN: dict[str, dict[str, Any]] = {
     "smoke": {"data": {"tasks": [PRETRAIN_DOMAIN]}},
     "tiny": {
+        # 2688 steps, ~16 minutes on one core: minidepthcl/assets/playground-tiny.pt
         "data": {"tasks": [PRETRAIN_DOMAIN], "n_train_sequences": 64, "n_test_sequences": 4, "frames": 30},
-        "train": {"epochs_per_task": 24},
+        "train": {"epochs_per_task": 12},
     },
     "paper": {"data": {"tasks": [PRETRAIN_DOMAIN], "n_train_sequences": 400, "frames": 32}},
 }

@@ -101,6 +101,11 @@ _CPU_POSE = {"rotation_scale": 0.1, "translation_scale": 0.1, "pair_order": "tem
 #: ~4x too small) on 2 of 4 domains; a 3 m initial depth and x1 translation keep it (depth median 2.9-3.3 m,
 #: GT / predicted translation 0.75-4 over the 4 domains); with config.py's lr, kitti abs_rel 0.393 -> 0.296.
 _CPU_SCALE = {"translation_scale": 1.0, "init_depth": 3.0}
+#: The ImageNet analogue (README "Learnability"): start from the networks `minidepthcl pretrain --preset tiny`
+#: trained self-supervised on data_synth's playground domain (disjoint from CUDE), shipped in
+#: minidepthcl/assets. From scratch, nyuv2 / cityscapes stayed above the per-pixel-median baseline (abs_rel
+#: 0.35-0.49 / 0.35-0.38 over 3 seeds); from these weights seed 0 reached 0.253 / 0.226.
+_CPU_PRETRAINED = {"pretrained": "playground-tiny", "pretrained_parts": "all"}
 
 PRESETS: dict[str, ModelConfig] = {
     # Seconds-long end-to-end tests: narrowest sensible networks, the data's 48x160.
@@ -114,7 +119,7 @@ PRESETS: dict[str, ModelConfig] = {
         pose_width=0.25,
         image_height=48,
         image_width=160,
-        **{**_CPU_POSE, **_CPU_SCALE},
+        **{**_CPU_POSE, **_CPU_SCALE, **_CPU_PRETRAINED},
     ),
     # The paper (Supplementary): ResNet-18 encoders, monodepth2 decoders, 640x192, x0.01 pose outputs.
     "paper": ModelConfig(),

@@ -1,10 +1,11 @@
-"""Slow (CI's second step): the ``tiny`` recipe learns depth on one synthetic domain from scratch.
+"""Slow (CI's second step): the ``tiny`` recipe learns depth on one synthetic domain.
 
-Runs ``benchmarks/learnability.py`` for the full tiny per-task budget (504 steps, ~3-4 minutes on one core) on
-kitti, seed 0, and checks what "learns" means there: abs_rel well below the constant-depth baseline (what an
+Runs ``benchmarks/learnability.py`` for the full tiny per-task budget (504 steps from the shipped playground
+weights, ~3 minutes on one core) on kitti, seed 0, and checks what "learns" means there: abs_rel below the
+per-pixel-median layout prior of the training set and well below the constant-depth baseline (what an
 untrained network scores), a pose net that moves forward (cosine with the GT translation), and no collapse of
-depth to the 0.1 m floor. The bound is looser than the README's targets on purpose: floating-point reduction
-order differs between machines and changes the trajectory a little.
+depth to the 0.1 m floor. The bounds leave room (README: 0.25-0.27 over 3 seeds against 0.343 / 0.569):
+floating-point reduction order differs between machines and changes the trajectory a little.
 """
 
 from __future__ import annotations
@@ -43,5 +44,6 @@ def test_tiny_recipe_learns_kitti_from_scratch(tmp_path):
     health = run["health"][-1]["kitti"]
     constant = dom["baselines"]["constant"]["abs_rel"]
     assert final["abs_rel"] < 0.75 * constant, (final, dom["baselines"])
+    assert final["abs_rel"] < dom["baselines"]["per_pixel_median"]["abs_rel"], (final, dom["baselines"])
     assert min(health["cos_t_minus"], health["cos_t_plus"]) > 0.9, health
     assert health["depth_floor_fraction"] < 0.05, health

@@ -60,3 +60,23 @@ def test_architecture_mismatch_and_bad_files_are_clear_errors(weights, tmp_path)
         DepthPoseModel.from_config(get_preset("smoke", pretrained=str(bad)))
     with pytest.raises(ValueError, match="pretrained_parts"):
         get_preset("smoke", pretrained_parts="decoder")
+
+
+def test_the_tiny_preset_starts_from_the_shipped_playground_weights():
+    """``tiny`` loads minidepthcl/assets/playground-tiny.pt (all parts); the file says how it was made, from a
+    run on the playground domain only, and its tensors are what the built model holds (float16 -> float32)."""
+    cfg = get_preset("tiny")
+    assert (cfg.pretrained, cfg.pretrained_parts) == ("playground-tiny", "all")
+    blob = read_pretrained("playground-tiny")
+    info = blob["info"]
+    assert info["command"].startswith("minidepthcl pretrain --preset tiny")
+    assert list(info["data"]["tasks"]) == ["playground"] and info["steps"] > 0
+    model = DepthPoseModel.from_config(cfg)
+    state = model.state_dict()
+    assert set(state) == set(blob["state_dict"])
+    for key, value in blob["state_dict"].items():
+        assert torch.equal(state[key].to(value.dtype), value), key
+    assert not torch.equal(
+        state["depth.encoder.conv1.weight"],
+        DepthPoseModel.from_config(cfg.replace(pretrained="")).state_dict()["depth.encoder.conv1.weight"],
+    )
