@@ -156,3 +156,21 @@ def test_color_jitter_identity_when_probability_zero():
     frames = torch.rand(2, 3, 3, 4, 5)
     out = color_jitter(frames, np.random.default_rng(0), JitterRanges(probability=0.0))
     assert torch.allclose(out, frames, atol=1e-6)
+
+
+def test_atomic_writes_leave_no_temporary_and_get_the_usual_permissions(tmp_path):
+    """Results and checkpoints are written through a temporary file in the same folder and renamed; the file
+    gets 0666 minus the umask (mkstemp's 0600 would hide results from other users of a shared machine)."""
+    import os
+
+    from minidepthcl.io import atomic_write_bytes, atomic_write_json
+
+    old = os.umask(0o022)
+    try:
+        atomic_write_bytes(tmp_path / "a.bin", b"x" * 10)
+        atomic_write_json(tmp_path / "r.json", {"v": float("nan"), "t": (1, 2)})
+    finally:
+        os.umask(old)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.bin", "r.json"]
+    assert (tmp_path / "a.bin").stat().st_mode & 0o777 == 0o644
+    assert (tmp_path / "r.json").read_text().replace(" ", "").replace("\n", "") == '{"v":null,"t":[1,2]}'
