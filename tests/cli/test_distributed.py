@@ -1,4 +1,7 @@
-"""torch.distributed on CPU: 2 processes with the gloo backend, launched by torchrun, on the smoke preset."""
+"""torch.distributed on CPU: 2 processes with the gloo backend, launched by torchrun, on the smoke preset.
+
+Slow (CI's second step, ``pytest -m slow``): two training runs and a process group take ~20-30 s, which the
+default run's 5-minute budget on 2 cores cannot spare."""
 
 from __future__ import annotations
 
@@ -7,7 +10,10 @@ import os
 import subprocess
 import sys
 
+import pytest
 
+
+@pytest.mark.slow
 def test_two_process_run_has_the_single_process_structure_and_one_context_model(tmp_path):
     env = {**os.environ, "MINIDEPTHCL_DATA": str(tmp_path / "data"), "OMP_NUM_THREADS": "1"}
     args = [
