@@ -135,8 +135,8 @@ def main(argv: list[str] | None = None) -> int:
                 sources[-M:], objective.upsampled_depths(cm_disps, H, W)[1], K[-M:], cm_T
             )
         synth_wm = warped0[:, -M:].clone().requires_grad_()
-        maps = objective.stc_map(synth_cm, synth_wm)
-        objective.stc_loss(maps.permute(2, 0, 1, 3, 4, 5), rng).backward()
+        order = (2, 0, 1, 3, 4, 5)  # as continual/step.py calls it
+        objective.stc_loss_in_windows(synth_cm.permute(order), synth_wm.permute(order), rng).backward()
 
     def part_optimizer() -> None:
         for prm in working.parameters():

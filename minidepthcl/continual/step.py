@@ -137,8 +137,10 @@ def compute_losses(
                 loss_frames[-m:, [0, 2]], cm_depths, cm_K, cm_T, padding=settings.padding
             )  # (n_scales, M, S, 3, H, W)
         synth_working = out["warped"][:, -m:]  # the working model's targets for the memory rows, reused
-        maps = objective.stc_map(synth_context, synth_working, settings.rho)  # (n_scales, M, S, 1, H, W)
-        stc = objective.stc_loss(maps.permute(2, 0, 1, 3, 4, 5), rng, crop=settings.stc_crop)
+        order = (2, 0, 1, 3, 4, 5)  # (n_scales, M, S, C, H, W) -> Algorithm 1's (n_s, n_scales, M, C, H, W)
+        stc = objective.stc_loss_in_windows(
+            synth_context.permute(order), synth_working.permute(order), rng, settings.stc_crop, settings.rho
+        )
     total = objective.total_loss(task, stc, settings.beta) if use_stc else task
     return {
         "total": total,

@@ -10,7 +10,8 @@ path:
   sources once (they do not depend on the scale) without a graph, and the smoothness of all scales with the
   image weights computed once;
 * :func:`stc_loss` slices the ``n_s * n_scales`` windows (8 small slices) drawn from the NumPy generator
-  exactly as the reference draws them.
+  exactly as the reference draws them; :func:`stc_loss_in_windows` (what the trainer calls) computes the
+  consistency map only inside those windows, with the same values.
 
 In debug mode (:func:`minidepthcl.ops.set_debug`) the functions instead compose the checked per-scale /
 per-source functions in the reference's order, so that every value check runs with the reference's message.
@@ -51,6 +52,7 @@ __all__ = [
     "crop_window",
     "depth_loss",
     "stc_loss",
+    "stc_loss_in_windows",
     "stc_map",
     "synthesize_targets",
     "total_loss",
@@ -307,6 +309,66 @@ def stc_loss(stc_maps: Tensor, rng: np.random.Generator | None = None, crop: boo
         for i in range(dims["n_scales"]):
             top, left, crop_h, crop_w = crop_window(H, W, rng)
             means.append(stc_maps[j, i, :, :, top : top + crop_h, left : left + crop_w].mean())
+    return torch.stack(means).mean()
+
+
+def stc_loss_in_windows(
+    synth_context: Tensor,
+    synth_working: Tensor,
+    rng: np.random.Generator | None = None,
+    crop: bool = True,
+    rho: float = 0.85,
+) -> Tensor:
+    """``stc_loss(stc_map(synth_context, synth_working, rho), rng, crop)``, the map computed only where
+    Algorithm 1 reads it.
+
+    Extra (no reference counterpart): with ``crop`` the windows keep ~26% of the pixels, so the map is
+    computed on each window plus the one-pixel border its 3x3 SSIM neighbourhood reads (reflection applies
+    only where that border is the image's). Every value inside a window is the full map's, bitwise, and so
+    are the loss and the gradient of ``synth_working`` (``tests/ops`` checks equality with the composition).
+
+    Args:
+        synth_context: ``(n_s, n_scales, B, C, H, W)`` targets synthesised by the context model.
+        synth_working: the working model's, same shape.
+        rng: ``numpy.random.Generator``, required when ``crop`` is True (same draws as :func:`stc_loss`).
+        crop: apply Algorithm 1's random crops (else the mean of the whole map).
+        rho: SSIM weight in [0, 1].
+
+    Returns:
+        0-dim tensor.
+    """
+    check_unit_interval("rho", rho)
+    check_bool("crop", crop)
+    for name, x in (("synth_context", synth_context), ("synth_working", synth_working)):
+        check_float(name, x)
+    dims = check_shape("synth_context", synth_context, ("n_s", "n_scales", "B", "C", "H", "W"))
+    check_shape("synth_working", synth_working, ("n_s", "n_scales", "B", "C", "H", "W"), dims)
+    if not crop or debug_enabled():  # the composition, with every check of stc_map and stc_loss
+        return stc_loss(stc_map(synth_context, synth_working, rho), rng, crop)
+    _check_image_pair("synth_context", synth_context[0, 0], "synth_working", synth_working[0, 0])
+    if min(dims.values()) < 1:
+        raise ValueError(
+            f"stc_maps: every dimension must be non-empty, got shape {tuple(synth_context.shape[:3])}"
+        )
+    if rng is None:
+        raise ValueError(
+            "rng: a numpy.random.Generator is required when crop=True (Algorithm 1 random crops)"
+        )
+    check_generator("rng", rng)
+    dtype = float_dtype(synth_context, synth_working)
+    H, W = dims["H"], dims["W"]
+    means = []
+    for j in range(dims["n_s"]):
+        for i in range(dims["n_scales"]):
+            top, left, crop_h, crop_w = crop_window(H, W, rng)
+            r0, r1 = max(top - 1, 0), min(top + crop_h + 1, H)
+            c0, c1 = max(left - 1, 0), min(left + crop_w + 1, W)
+            part = _photometric_error(
+                synth_context[j, i, :, :, r0:r1, c0:c1].to(dtype),
+                synth_working[j, i, :, :, r0:r1, c0:c1].to(dtype),
+                rho,
+            )  # (B, 1, r1 - r0, c1 - c0); its outer ring (unless at the image edge) is discarded
+            means.append(part[:, :, top - r0 : top - r0 + crop_h, left - c0 : left - c0 + crop_w].mean())
     return torch.stack(means).mean()
 
 

@@ -194,15 +194,49 @@ def _photometric_error_plain(target: Tensor, pred: Tensor, rho: float) -> Tensor
     return (rho * dssim + (1.0 - rho) * (target - pred).abs()).mean(dim=-3, keepdim=True)
 
 
+#: Elements of ``pred`` per call of the fused kernel on CPU (2 MiB of float32). Its dozen full-size
+#: intermediates then stay in the core's cache: at B=16, 48x160, 2 sources, 4 scales on one thread, forward +
+#: backward of the errors of ``depth_loss`` took 175 ms in one call and 121 ms in chunks (median of 15).
+#: Chunking changes no value: every element of the output and of the gradients is computed by the same
+#: operations in the same order (``tests/ops/test_ops_behaviour.py`` checks bitwise equality).
+CPU_CHUNK_ELEMENTS = 1 << 19
+
+
+def _chunk_dim(target: Tensor, pred: Tensor) -> int:
+    """The leading dimension of ``pred`` to split: the outermost one that ``target`` does not broadcast over
+    (slicing both keeps the target's moments pooled once), else the largest."""
+    lead = pred.ndim - 3
+    offset = pred.ndim - target.ndim
+    shared = [d for d in range(lead) if d >= offset and target.shape[d - offset] == pred.shape[d] > 1]
+    return shared[0] if shared else max(range(lead), key=lambda d: pred.shape[d])
+
+
 def _photometric_error(target: Tensor, pred: Tensor, rho: float) -> Tensor:
     """Photometric error of ``(..., C, H, W)`` pairs -> ``(..., 1, H, W)``, no checks.
 
     ``target`` may broadcast against ``pred`` (which has the full shape) over the leading dimensions. Under
     ``torch.compile`` the autograd definition is traced instead (measured 3x slower than the fused kernel).
+    On CPU, large inputs go through the kernel in chunks of about :data:`CPU_CHUNK_ELEMENTS` elements.
     """
     if torch.compiler.is_compiling():
         return _photometric_error_plain(target, pred, rho)
-    return _PhotometricError.apply(target, pred, float(rho))
+    rho = float(rho)
+    if pred.device.type != "cpu" or pred.ndim < 4 or pred.numel() <= CPU_CHUNK_ELEMENTS:
+        return _PhotometricError.apply(target, pred, rho)
+    d = _chunk_dim(target, pred)
+    n = pred.shape[d]
+    step = max(1, n // -(-pred.numel() // CPU_CHUNK_ELEMENTS))  # slices per chunk: at most the budget
+    td = d - (pred.ndim - target.ndim)
+    sliced = td >= 0 and target.shape[td] == n
+    parts = [
+        _PhotometricError.apply(
+            target.narrow(td, i, min(step, n - i)) if sliced else target,
+            pred.narrow(d, i, min(step, n - i)),
+            rho,
+        )
+        for i in range(0, n, step)
+    ]
+    return torch.cat(parts, dim=d)
 
 
 def ssim(x: Tensor, y: Tensor) -> Tensor:

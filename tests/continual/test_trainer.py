@@ -21,13 +21,13 @@ def _cfg(method: str, *sets: str):
 
 def _record_stc_calls(monkeypatch) -> list[dict]:
     calls: list[dict] = []
-    original = step_module.objective.stc_loss
+    original = step_module.objective.stc_loss_in_windows
 
-    def spy(maps, rng=None, crop=True):
-        calls.append({"shape": tuple(maps.shape), "crop": crop})
-        return original(maps, rng, crop=crop)
+    def spy(synth_context, synth_working, rng=None, crop=True, rho=0.85):
+        calls.append({"shape": tuple(synth_working.shape), "crop": crop})
+        return original(synth_context, synth_working, rng, crop, rho)
 
-    monkeypatch.setattr(step_module.objective, "stc_loss", spy)
+    monkeypatch.setattr(step_module.objective, "stc_loss_in_windows", spy)
     return calls
 
 
@@ -207,3 +207,41 @@ def test_load_run_gives_back_models_buffer_and_results(fake_tasks, tmp_path):
     backend = matplotlib.get_backend()
     fig = figures.heatmap(res)  # no path: only the figure, and the backend is left alone
     assert fig.axes and matplotlib.get_backend() == backend
+
+
+def test_shares_first_task_only_where_the_first_task_is_the_same_computation():
+    from minidepthcl.config import to_dict
+    from minidepthcl.continual.trainer import shares_first_task
+
+    def d(method, *sets):
+        return to_dict(_cfg(method, *sets))
+
+    assert shares_first_task(d("er"), d("monodepthcl"))  # the STC waits for the second task
+    assert shares_first_task(d("er"), d("monodepthcl-nocrop"))
+    assert shares_first_task(d("er"), d("contextdepth"))  # one run, two reported models
+    assert shares_first_task(d("er", "threads=2"), d("monodepthcl", "device=cuda"))
+    assert not shares_first_task(d("er"), d("monodepthcl-nowarmup-nocrop"))  # STC from the first step
+    assert not shares_first_task(d("nct"), d("er"))  # no replay
+    assert not shares_first_task(d("er"), d("monodepthcl", "seed=1"))
+    assert not shares_first_task(d("er", "method.buffer_size=3"), d("monodepthcl"))
+    assert not shares_first_task(d("er", "method.nu=0.2"), d("monodepthcl"))
+
+
+def test_start_after_first_task_gives_the_numbers_of_a_run_from_the_start(fake_tasks, tmp_path):
+    first = tmp_path / "er" / "first-task.pt"
+    train_run(_cfg("er"), tmp_path / "er", *fake_tasks, quiet=True, first_task_out=first)
+    assert first.is_file()
+    full = train_run(_cfg("monodepthcl"), tmp_path / "full", *fake_tasks, quiet=True)
+    shared = train_run(_cfg("monodepthcl"), tmp_path / "shared", *fake_tasks, quiet=True, start_from=first)
+    assert shared["first_task_from"] == "er" and "first_task_from" not in full
+    assert _numbers(shared) == _numbers(full)
+    with pytest.raises(CheckpointError, match="first task differs"):
+        train_run(_cfg("nct"), tmp_path / "nct", *fake_tasks, quiet=True, start_from=first)
+    with pytest.raises(CheckpointError, match="is not the end of a first task"):
+        train_run(
+            _cfg("er"),
+            tmp_path / "er2",
+            *fake_tasks,
+            quiet=True,
+            start_from=tmp_path / "er" / "checkpoint.pt",
+        )

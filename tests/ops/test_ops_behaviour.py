@@ -327,6 +327,39 @@ def test_fused_photometric_error_equals_its_autograd_definition(dtype: torch.dty
         torch.testing.assert_close(a, b, rtol=0, atol=atol * 10)
 
 
+@pytest.mark.parametrize(
+    ("target_shape", "pred_shape"),
+    [
+        ((1, 5, 1, 3, 6, 8), (4, 5, 2, 3, 6, 8)),  # depth_loss: one target for all scales and sources
+        ((5, 1, 3, 6, 8), (5, 2, 3, 6, 8)),  # the identity errors
+        ((4, 5, 2, 3, 6, 8), (4, 5, 2, 3, 6, 8)),  # STC: no broadcasting
+        ((1, 1, 3, 6, 8), (3, 2, 3, 6, 8)),  # the target broadcast over every leading dimension
+    ],
+)
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64], ids=str)
+def test_chunked_photometric_error_is_bitwise_the_unchunked_one(
+    monkeypatch: pytest.MonkeyPatch, target_shape: tuple, pred_shape: tuple, dtype: torch.dtype
+) -> None:
+    """The CPU chunking is a pure speed-up: values and the prediction's gradient are identical, not just
+    close. The target's gradient sums over candidates, in another order when chunked: equal to rounding (no
+    training step needs it: the losses' targets are data)."""
+    from minidepthcl.ops import photometric
+
+    g = torch.Generator().manual_seed(11)
+    target = torch.rand(target_shape, generator=g, dtype=dtype).requires_grad_()
+    pred = torch.rand(pred_shape, generator=g, dtype=dtype).requires_grad_()
+    upstream = torch.rand((*pred_shape[:-3], 1, *pred_shape[-2:]), generator=g, dtype=dtype)
+    whole = photometric._PhotometricError.apply(target, pred, 0.85)
+    monkeypatch.setattr(photometric, "CPU_CHUNK_ELEMENTS", 3 * 6 * 8 * 2)  # forces several chunks
+    chunked = photometric._photometric_error(target, pred, 0.85)
+    assert torch.equal(whole, chunked)
+    (gt_whole, gp_whole), (gt_chunked, gp_chunked) = (
+        torch.autograd.grad(out, (target, pred), upstream) for out in (whole, chunked)
+    )
+    assert torch.equal(gp_whole, gp_chunked)
+    torch.testing.assert_close(gt_whole, gt_chunked, rtol=1e-5 if dtype == torch.float32 else 1e-12, atol=0)
+
+
 def test_ema_update_across_dtypes_and_first_step_copy() -> None:
     """A float64 context of a float32 working model; alpha_0 = 0 copies the working model exactly."""
     context = {"w": torch.zeros(3, dtype=F64)}

@@ -187,3 +187,22 @@ def test_set_debug_round_trip() -> None:
         assert ops.debug_enabled()
     finally:
         ops.set_debug(before)
+
+
+def test_stc_loss_in_windows_bad_input_names_the_argument() -> None:
+    """The trainer's windowed STC has no reference twin: its checks, tested directly."""
+    good = torch.rand(2, 4, 1, 3, 6, 8)
+    rng = np.random.default_rng(0)
+    f = ops.objective.stc_loss_in_windows
+    with pytest.raises(ValueError, match="synth_working"):
+        f(good, good[:, :3], rng)
+    with pytest.raises(ValueError, match="synth_context"):
+        f(good[0], good, rng)
+    with pytest.raises(ValueError, match=r"rng: a numpy\.random\.Generator is required"):
+        f(good, good)
+    with pytest.raises(TypeError, match="synth_context"):
+        f(good.to(torch.int64), good, rng)
+    with pytest.raises(ValueError, match="height and width must be >= 2"):
+        f(good[..., :1, :], good[..., :1, :], rng)
+    with pytest.raises(ValueError, match="rho"):
+        f(good, good, rng, rho=1.5)

@@ -5,7 +5,8 @@ Documented extras (the only differences allowed):
 * keyword-only parameters: ``camera.pixel_grid(..., *, device=None, dtype=None)``;
 * functions: ``warp.synthesis_grid`` (the batched projection shared by view synthesis and
   ``objective.synthesize_targets``), ``memory.ema_update_`` / ``memory.ema_step_`` (in place, on modules or
-  state dicts: what the trainer uses).
+  state dicts: what the trainer uses), ``objective.stc_loss_in_windows`` (``stc_loss`` of ``stc_map``, the map
+  computed inside Algorithm 1's windows only).
 """
 
 from __future__ import annotations
@@ -17,7 +18,11 @@ import inspect
 import pytest
 
 MODULES = ["camera", "warp", "photometric", "smoothness", "objective", "memory", "metrics"]
-EXTRA_FUNCTIONS = {"warp": {"synthesis_grid"}, "memory": {"ema_update_", "ema_step_"}}
+EXTRA_FUNCTIONS = {
+    "warp": {"synthesis_grid"},
+    "memory": {"ema_update_", "ema_step_"},
+    "objective": {"stc_loss_in_windows"},
+}
 EXTRA_KEYWORD_ONLY = {("camera", "pixel_grid"): {"device", "dtype"}}
 
 

@@ -106,3 +106,26 @@ def test_stc_map_accepts_leading_dimensions() -> None:
     assert_close(batched.flatten(0, 2).numpy(), flat.numpy(), 0, 0)
     with pytest.raises(ValueError, match="leading dimensions"):
         ops.objective.stc_map(a, b[:1])
+
+
+@pytest.mark.parametrize("dtype", DTYPES, ids=str)
+@pytest.mark.parametrize(("H", "W"), [(48, 160), (2, 3), (5, 7), (9, 4)])
+@pytest.mark.parametrize("seed", range(4))
+def test_stc_loss_in_windows_is_bitwise_the_composition(
+    dtype: torch.dtype, H: int, W: int, seed: int
+) -> None:
+    """The windowed STC (what training runs) equals ``stc_loss(stc_map(...))`` exactly: the value and the
+    working model's gradient, windows at the image edges included (small maps put them there)."""
+    import numpy as np
+
+    g = torch.Generator().manual_seed(seed)
+    context = torch.rand(2, 4, 3, 3, H, W, generator=g, dtype=dtype)
+    working = torch.rand(2, 4, 3, 3, H, W, generator=g, dtype=dtype).requires_grad_()
+    composed = ops.objective.stc_loss(ops.objective.stc_map(context, working), np.random.default_rng(seed))
+    windowed = ops.objective.stc_loss_in_windows(context, working, np.random.default_rng(seed))
+    assert torch.equal(composed, windowed)
+    (grad_composed,) = torch.autograd.grad(composed, working)
+    (grad_windowed,) = torch.autograd.grad(windowed, working)
+    assert torch.equal(grad_composed, grad_windowed)
+    no_crop = ops.objective.stc_loss_in_windows(context, working, crop=False)
+    assert torch.equal(no_crop, ops.objective.stc_map(context, working).mean())
