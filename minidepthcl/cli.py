@@ -14,8 +14,6 @@ import os
 import sys
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +30,7 @@ from minidepthcl.config import (
 )
 from minidepthcl.continual import distributed
 from minidepthcl.errors import ConfigError, DataError, MiniDepthCLError
+from minidepthcl.jobs import FIRST_TASK, Job, run_jobs, share_first_tasks
 
 #: Test hook (documented in tests/): stop a ``train`` run after this global step, as if killed.
 STOP_ENV = "MINIDEPTHCL_STOP_AFTER_STEP"
@@ -255,16 +254,23 @@ def _printer(quiet: bool):
     return (lambda line: None) if quiet else (lambda line: print(line, file=sys.stderr))
 
 
-def _run_one(job: dict[str, Any]) -> str:
+def _run_one(job: Job) -> str:
     """Worker of ``reproduce`` (top level so that process pools can pickle it)."""
     from minidepthcl.experiment import load_tasks, train_run
 
-    cfg: RunConfig = job["cfg"]
-    out = Path(job["out"])
-    train, test = load_tasks(cfg, job["root"])
-    resume = (out / "checkpoint.pt").exists()
-    train_run(cfg, out, train, test, resume=resume, quiet=job["quiet"], log=_printer(job["quiet"]))
-    return str(out)
+    train, test = load_tasks(job.cfg, job.root)
+    train_run(
+        job.cfg,
+        job.out,
+        train,
+        test,
+        resume=(job.out / "checkpoint.pt").exists(),
+        quiet=job.quiet,
+        log=_printer(job.quiet),
+        first_task_out=job.out / FIRST_TASK if job.keep_first_task else None,
+        start_from=job.start_from,
+    )
+    return str(job.out)
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
@@ -296,18 +302,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                 dirs.append(out / name)
                 if (out / name / "results.json").exists():
                     continue  # finished earlier: reproduce is resumable run by run
-                jobs.append(
-                    {"cfg": cfg, "out": str(out / name), "root": root, "quiet": args.quiet or args.jobs > 1}
-                )
+                jobs.append(Job(cfg, out / name, root, quiet=args.quiet or args.jobs > 1))
+    share_first_tasks(jobs)
     t0 = time.perf_counter()
-    if args.jobs > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(max_workers=args.jobs, mp_context=get_context("spawn")) as pool:
-            for done in pool.map(_run_one, jobs):
-                print(f"finished {done}", file=sys.stderr)
-    else:
-        for job in jobs:
-            print(f"running {job['out']}", file=sys.stderr)
-            _run_one(job)
+    run_jobs(jobs, min(args.jobs, max(1, len(jobs))), _run_one, _printer(False))
     runs = [read_results(d) for d in dirs]
     md = write_comparison(runs, out)
     print(md)

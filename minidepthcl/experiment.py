@@ -79,22 +79,38 @@ def train_run(
     quiet: bool = False,
     stop_after_step: int | None = None,
     log: Callable[[str], None] | None = None,
+    first_task_out: str | Path | None = None,
+    start_from: str | Path | None = None,
 ) -> dict[str, Any]:
     """Train one configuration and write ``results.json``, ``table.md`` and the figures into ``out_dir``.
 
     With ``resume`` the run continues from ``out_dir/checkpoint.pt``; without it, an ``out_dir`` that already
-    holds a run is refused (nothing is overwritten).
+    holds a run is refused (nothing is overwritten). ``first_task_out`` keeps a copy of the end-of-first-task
+    checkpoint there; ``start_from`` (not with ``resume``) starts at the second task from such a copy written
+    by a run with the same first task (:meth:`Trainer.start_after_first_task`).
     """
+    if resume and start_from is not None:
+        raise ValueError("start_from: a resumed run continues from its own checkpoint")
     out_dir = Path(out_dir)
     check_run_dir(out_dir, resume)
     out_dir.mkdir(parents=True, exist_ok=True)
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
     trainer = Trainer(
-        cfg, train_tasks, test_tasks, out_dir, quiet=quiet, stop_after_step=stop_after_step, log=log
+        cfg,
+        train_tasks,
+        test_tasks,
+        out_dir,
+        quiet=quiet,
+        stop_after_step=stop_after_step,
+        log=log,
+        first_task_out=first_task_out,
     )
     if resume:
         trainer.resume()
+    elif start_from is not None:
+        trainer.start_after_first_task(start_from)
+        trainer.save_checkpoint()  # the run now resumes from its own directory
     t0 = time.perf_counter()
     raw = trainer.run()
     raw["timings"]["wall_s_last_session"] = time.perf_counter() - t0

@@ -88,6 +88,8 @@ class Trainer:
         log: called with one line of text per task / evaluation.
         on_epoch_end: called as ``f(trainer, task_idx, epoch)`` after every epoch (benchmarks, diagnostics).
         dist: the ``torch.distributed`` job (default: from the environment; one process without torchrun).
+        first_task_out: also write the checkpoint of the end of the first task here (kept: another run whose
+            first task is this one's can start from it, :meth:`start_after_first_task`).
     """
 
     def __init__(
@@ -101,8 +103,10 @@ class Trainer:
         log: Callable[[str], None] | None = None,
         on_epoch_end: Callable[[Trainer, int, int], None] | None = None,
         dist: distributed.DistInfo | None = None,
+        first_task_out: str | Path | None = None,
     ) -> None:
         self.cfg = cfg
+        self.first_task_out = None if first_task_out is None else Path(first_task_out)
         self.dist = dist or distributed.from_env()
         self.on_epoch_end = on_epoch_end
         self.out_dir = Path(out_dir)
@@ -193,6 +197,8 @@ class Trainer:
             self.progress = Progress(task=task_idx + 1, global_step=self.progress.global_step)
             self.optimizer = self._new_optimizer()  # the next task starts afresh (lr reset, new Adam moments)
             self.save_checkpoint()
+            if task_idx == 0 and self.first_task_out is not None:
+                self.save_checkpoint(self.first_task_out)
         if self.dist.enabled:
             models = {"working": self.working, "context": self.context}
             sums = {
@@ -348,8 +354,9 @@ class Trainer:
             )
 
     # ------------------------------------------------------------------------------------------ checkpoint
-    def save_checkpoint(self) -> None:
-        """Everything a resume needs, written atomically by rank 0 (every rank's buffer included)."""
+    def save_checkpoint(self, path: str | Path | None = None) -> None:
+        """Everything a resume needs, written atomically by rank 0 (every rank's buffer included) to ``path``
+        (default ``out_dir/checkpoint.pt``)."""
         p = self.progress
         distributed.broadcast_buffers_(self.working, self.dist)
         buffers = distributed.all_gather(None if self.buffer is None else self.buffer.state_dict(), self.dist)
@@ -375,7 +382,7 @@ class Trainer:
             "loss_sums": self._loss_sums,
             "torch_rng": torch.get_rng_state(),
         }
-        atomic_torch_save(state, self.out_dir / CHECKPOINT)
+        atomic_torch_save(state, self.out_dir / CHECKPOINT if path is None else Path(path))
         distributed.barrier(self.dist)
 
     def resume(self, path: str | Path | None = None) -> None:
@@ -386,6 +393,28 @@ class Trainer:
                 "checkpoint: it was written by a different configuration; resume with the same command "
                 "(preset, method, --set options) or start a new --out directory"
             )
+        self._restore(state)
+
+    def start_after_first_task(self, path: str | Path) -> None:
+        """Start at the second task from another run's end-of-first-task checkpoint (``first_task_out``).
+
+        Allowed only when that run trained its first task exactly as this one would
+        (:func:`shares_first_task`: e.g. ER for MonoDepthCL, whose STC waits for the second task), so the
+        numbers are those of training the first task again; its timings are the other run's, and the
+        results name it (``first_task_from``).
+        """
+        state = load_checkpoint(path)
+        if not shares_first_task(state["config"], to_dict(self.cfg)):
+            raise CheckpointError(
+                f"checkpoint: {path} was written by a configuration whose first task differs from this run's"
+            )
+        progress = state["progress"]
+        if (progress["task"], progress["epoch"], progress["step_in_epoch"]) != (1, 0, 0):
+            raise CheckpointError(f"checkpoint: {path} is not the end of a first task ({progress})")
+        self._restore(state)
+        self.results["first_task_from"] = state["config"]["method"]["name"]
+
+    def _restore(self, state: dict[str, Any]) -> None:
         if state.get("world_size", 1) != self.dist.world_size:
             raise CheckpointError(
                 f"checkpoint: written by {state.get('world_size', 1)} processes, resumed with "
@@ -410,3 +439,25 @@ class Trainer:
 def _comparable(config: dict[str, Any]) -> dict[str, Any]:
     """The parts of a config that must match for a resume (the device may change)."""
     return {k: v for k, v in config.items() if k not in ("device", "threads")}
+
+
+#: Method fields that play no part in the first task when the STC waits for the second one (warm-up).
+_IDLE_IN_FIRST_TASK = ("name", "beta", "stc_crop", "report")
+
+
+def shares_first_task(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    """Whether two configurations (``to_dict``) train their first task identically, number for number.
+
+    True when they differ only in the method's name, its reported model and the STC settings, with the STC
+    warm-up on in both: during the first task the STC is off, its crop generator is never drawn, and every
+    other random stream, update and evaluation is the same (the reproduce runs of ER and MonoDepthCL agree
+    bitwise on it). Device and thread count never matter.
+    """
+    if not (a["method"]["stc_warmup"] and b["method"]["stc_warmup"]):
+        return False
+
+    def key(config: dict[str, Any]) -> dict[str, Any]:
+        method = {k: v for k, v in config["method"].items() if k not in _IDLE_IN_FIRST_TASK}
+        return {**_comparable(config), "method": method}
+
+    return key(a) == key(b)

@@ -73,6 +73,7 @@ def build_results(
         "losses": raw.get("losses", []),
         "timings": raw.get("timings", {}),
         **({"distributed": raw["distributed"]} if "distributed" in raw else {}),
+        **({"first_task_from": raw["first_task_from"]} if "first_task_from" in raw else {}),
         **(extra or {}),
     }
 

@@ -117,12 +117,23 @@ def test_reproduce_writes_the_comparison_table(env, tmp_path):
         "--quiet",
         "--threads",
         "1",
+        "--jobs",
+        "2",
     )
     for row in ("Joint", "NCT", "ER", "ContextDepth", "MonoDepthCL"):
         assert f"| {row} |" in proc.stdout
     table = json.loads((out / "comparison.json").read_text())
     assert [r["method"] for r in table["rows"]] == ["Joint", "NCT", "ER", "ContextDepth", "MonoDepthCL"]
     assert (out / "comparison.md").is_file()
+    # MonoDepthCL started at its second task from ER's first (two processes: it waited for it), and its
+    # numbers are those of a MonoDepthCL run trained from the start
+    mdcl = out / "monodepthcl-buffer4-seed0"
+    assert json.loads((mdcl / "results.json").read_text())["first_task_from"] == "er"
+    assert "first task from" in proc.stderr and not list(out.glob("*/first-task.pt"))
+    alone = tmp_path / "alone"
+    train = ["train", "--preset", "smoke", "--method", "monodepthcl", "--buffer", "4", *TASKS]
+    run(env, *train, "--out", str(alone), "--quiet", "--threads", "1")
+    assert _numbers(mdcl) == _numbers(alone)
     # a second call reuses the finished runs
     again = run(
         env,
