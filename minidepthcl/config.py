@@ -75,6 +75,8 @@ class TrainConfig:
     amp: str = (
         "off"  # mixed precision of the networks: "off", "bf16" (CPU or GPU), "fp16" (GPU, loss scaling)
     )
+    # CPU: subnormal floats (< 1.2e-38) are read and written as zero while training (see Trainer.run)
+    flush_denormal: bool = True
 
 
 @dataclass
