@@ -30,7 +30,7 @@ from minidepthcl.config import (
 )
 from minidepthcl.continual import distributed
 from minidepthcl.errors import ConfigError, DataError, MiniDepthCLError
-from minidepthcl.jobs import FIRST_TASK, Job, run_jobs, share_first_tasks
+from minidepthcl.jobs import FIRST_TASK, Job, run_jobs, share_first_tasks, worker_environment
 
 #: Test hook (documented in tests/): stop a ``train`` run after this global step, as if killed.
 STOP_ENV = "MINIDEPTHCL_STOP_AFTER_STEP"
@@ -305,7 +305,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                 jobs.append(Job(cfg, out / name, root, quiet=args.quiet or args.jobs > 1))
     share_first_tasks(jobs)
     t0 = time.perf_counter()
-    run_jobs(jobs, min(args.jobs, max(1, len(jobs))), _run_one, _printer(False))
+    threads = jobs[0].cfg.threads if jobs else 0
+    env = worker_environment(threads) if threads > 0 else None
+    run_jobs(jobs, min(args.jobs, max(1, len(jobs))), _run_one, _printer(False), worker_env=env)
     runs = [read_results(d) for d in dirs]
     md = write_comparison(runs, out)
     print(md)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -80,3 +81,28 @@ def test_a_failing_job_raises(tmp_path):
 
     with pytest.raises(FloatingPointError, match="diverged"):
         run_jobs(_jobs(tmp_path, "nct"), 1, boom, lambda line: None)
+
+
+def test_worker_environment_fixes_openmp_threads_unless_the_user_did(monkeypatch):
+    from minidepthcl import jobs
+
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.setenv("MKL_NUM_THREADS", "3")
+    assert jobs.worker_environment(1) == {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "3"}
+    with jobs._environment({"OMP_NUM_THREADS": "1"}):
+        assert os.environ["OMP_NUM_THREADS"] == "1"
+    assert "OMP_NUM_THREADS" not in os.environ  # restored
+
+
+def _report_env(job: Job) -> str:  # top level: pickled into the worker processes
+    return os.environ.get("OMP_NUM_THREADS", "unset")
+
+
+def test_worker_processes_start_with_the_worker_environment(tmp_path, monkeypatch):
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    lines = []
+    run_jobs(
+        _jobs(tmp_path, "nct", "joint"), 2, _report_env, lines.append, worker_env={"OMP_NUM_THREADS": "1"}
+    )
+    assert sorted(line for line in lines if line.startswith("finished")) == ["finished 1", "finished 1"]
+    assert "OMP_NUM_THREADS" not in os.environ
