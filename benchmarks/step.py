@@ -57,12 +57,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--preset", default="tiny")
     p.add_argument("--repeats", type=int, default=30)
     p.add_argument("--threads", type=int, default=2)
-    p.add_argument(
-        "--keep-denormals", action="store_true", help="no flush-to-zero (training flushes: errata 29)"
-    )
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
-    torch.set_flush_denormal(not args.keep_denormals)  # as Trainer.run does with train.flush_denormal
     cfg = build_config(args.preset, "monodepthcl")
     H, W = cfg.model.image_height, cfg.model.image_width
     B, M = cfg.train.batch_size, cfg.train.memory_batch_size

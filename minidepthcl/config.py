@@ -75,8 +75,6 @@ class TrainConfig:
     amp: str = (
         "off"  # mixed precision of the networks: "off", "bf16" (CPU or GPU), "fp16" (GPU, loss scaling)
     )
-    # CPU: subnormal floats (< 1.2e-38) are read and written as zero while training (see Trainer.run)
-    flush_denormal: bool = True
 
 
 @dataclass

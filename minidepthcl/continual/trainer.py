@@ -180,22 +180,7 @@ class Trainer:
 
     # ------------------------------------------------------------------------------------------------ loop
     def run(self) -> dict[str, Any]:
-        """Train the remaining tasks (all of them, or the rest after :meth:`resume`); return the results.
-
-        With ``train.flush_denormal`` (the default) the CPU treats subnormal floats as zero meanwhile
-        (``torch.set_flush_denormal``, this thread's FTZ/DAZ flags; restored afterwards). On real images the
-        backward pass meets them (saturated sigmoids of far pixels): measured on one core, a ``tiny`` ER step
-        takes 665 ms with them and 517 ms without (docs/errata.md, entry 29). Values that small are far below
-        anything the losses resolve.
-        """
-        flush = self.cfg.train.flush_denormal and torch.set_flush_denormal(True)
-        try:
-            return self._run()
-        finally:
-            if flush:
-                torch.set_flush_denormal(False)
-
-    def _run(self) -> dict[str, Any]:
+        """Train the remaining tasks (all of them, or the rest after :meth:`resume`); return the results."""
         while self.progress.task < len(self.stream):
             task_idx = self.progress.task
             t0 = time.perf_counter()

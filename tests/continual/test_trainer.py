@@ -245,20 +245,3 @@ def test_start_after_first_task_gives_the_numbers_of_a_run_from_the_start(fake_t
             quiet=True,
             start_from=tmp_path / "er" / "checkpoint.pt",
         )
-
-
-@pytest.mark.parametrize("flush", [True, False])
-def test_subnormals_flush_to_zero_only_while_training(fake_tasks, tmp_path, monkeypatch, flush):
-    seen = []
-
-    def record_step(self, *args, **kwargs):
-        seen.append(float(torch.tensor(1e-40)))  # a float32 subnormal: 0.0 while FTZ/DAZ is on
-        return original(self, *args, **kwargs)
-
-    original = Trainer.train_step
-    monkeypatch.setattr(Trainer, "train_step", record_step)
-    Trainer(
-        _cfg("nct", f"train.flush_denormal={str(flush).lower()}"), *fake_tasks, tmp_path, quiet=True
-    ).run()
-    assert seen and all((v == 0.0) is flush for v in seen)
-    assert float(torch.tensor(1e-40)) != 0.0  # restored afterwards
