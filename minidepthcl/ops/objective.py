@@ -298,18 +298,26 @@ def stc_loss(stc_maps: Tensor, rng: np.random.Generator | None = None, crop: boo
         check_finite("stc_maps", all_finite(stc_maps))
     if not crop:
         return stc_maps.mean()
+    means = [
+        stc_maps[j, i, :, :, top : top + crop_h, left : left + crop_w].mean()
+        for j, i, (top, left, crop_h, crop_w) in _crop_windows(dims, rng)
+    ]
+    return torch.stack(means).mean()
+
+
+def _crop_windows(dims: dict[str, int], rng: np.random.Generator | None) -> list[tuple[int, int, tuple]]:
+    """Algorithm 1's windows ``(j, i, crop_window(H, W, rng))``, source j outer and scale i inner: the
+    reference's draw order, shared by :func:`stc_loss` and :func:`stc_loss_in_windows`."""
     if rng is None:
         raise ValueError(
             "rng: a numpy.random.Generator is required when crop=True (Algorithm 1 random crops)"
         )
     check_generator("rng", rng)
-    H, W = dims["H"], dims["W"]
-    means = []
-    for j in range(dims["n_s"]):
-        for i in range(dims["n_scales"]):
-            top, left, crop_h, crop_w = crop_window(H, W, rng)
-            means.append(stc_maps[j, i, :, :, top : top + crop_h, left : left + crop_w].mean())
-    return torch.stack(means).mean()
+    return [
+        (j, i, crop_window(dims["H"], dims["W"], rng))
+        for j in range(dims["n_s"])
+        for i in range(dims["n_scales"])
+    ]
 
 
 def stc_loss_in_windows(
@@ -345,30 +353,23 @@ def stc_loss_in_windows(
     check_shape("synth_working", synth_working, ("n_s", "n_scales", "B", "C", "H", "W"), dims)
     if not crop or debug_enabled():  # the composition, with every check of stc_map and stc_loss
         return stc_loss(stc_map(synth_context, synth_working, rho), rng, crop)
-    _check_image_pair("synth_context", synth_context[0, 0], "synth_working", synth_working[0, 0])
     if min(dims.values()) < 1:
         raise ValueError(
-            f"stc_maps: every dimension must be non-empty, got shape {tuple(synth_context.shape[:3])}"
+            f"synth_context: every dimension must be non-empty, got shape {tuple(synth_context.shape)}"
         )
-    if rng is None:
-        raise ValueError(
-            "rng: a numpy.random.Generator is required when crop=True (Algorithm 1 random crops)"
-        )
-    check_generator("rng", rng)
+    _check_image_pair("synth_context", synth_context[0, 0], "synth_working", synth_working[0, 0])
     dtype = float_dtype(synth_context, synth_working)
     H, W = dims["H"], dims["W"]
     means = []
-    for j in range(dims["n_s"]):
-        for i in range(dims["n_scales"]):
-            top, left, crop_h, crop_w = crop_window(H, W, rng)
-            r0, r1 = max(top - 1, 0), min(top + crop_h + 1, H)
-            c0, c1 = max(left - 1, 0), min(left + crop_w + 1, W)
-            part = _photometric_error(
-                synth_context[j, i, :, :, r0:r1, c0:c1].to(dtype),
-                synth_working[j, i, :, :, r0:r1, c0:c1].to(dtype),
-                rho,
-            )  # (B, 1, r1 - r0, c1 - c0); its outer ring (unless at the image edge) is discarded
-            means.append(part[:, :, top - r0 : top - r0 + crop_h, left - c0 : left - c0 + crop_w].mean())
+    for j, i, (top, left, crop_h, crop_w) in _crop_windows(dims, rng):
+        r0, r1 = max(top - 1, 0), min(top + crop_h + 1, H)
+        c0, c1 = max(left - 1, 0), min(left + crop_w + 1, W)
+        part = _photometric_error(
+            synth_context[j, i, :, :, r0:r1, c0:c1].to(dtype),
+            synth_working[j, i, :, :, r0:r1, c0:c1].to(dtype),
+            rho,
+        )  # (B, 1, r1 - r0, c1 - c0); its outer ring (unless at the image edge) is discarded
+        means.append(part[:, :, top - r0 : top - r0 + crop_h, left - c0 : left - c0 + crop_w].mean())
     return torch.stack(means).mean()
 
 

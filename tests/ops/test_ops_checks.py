@@ -206,3 +206,9 @@ def test_stc_loss_in_windows_bad_input_names_the_argument() -> None:
         f(good[..., :1, :], good[..., :1, :], rng)
     with pytest.raises(ValueError, match="rho"):
         f(good, good, rng, rho=1.5)
+
+
+def test_stc_loss_in_windows_empty_dimension_is_named_not_an_index_error() -> None:
+    empty = torch.rand(0, 4, 1, 3, 6, 8)
+    with pytest.raises(ValueError, match="synth_context: every dimension must be non-empty"):
+        ops.objective.stc_loss_in_windows(empty, empty, np.random.default_rng(0))
