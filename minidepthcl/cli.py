@@ -29,6 +29,7 @@ from minidepthcl.config import (
     parse_real_task,
 )
 from minidepthcl.continual import distributed
+from minidepthcl.continual.trainer import CHECKPOINT
 from minidepthcl.errors import ConfigError, DataError, MiniDepthCLError
 from minidepthcl.jobs import FIRST_TASK, Job, run_jobs, share_first_tasks, worker_environment
 
@@ -264,7 +265,7 @@ def _run_one(job: Job) -> str:
         job.out,
         train,
         test,
-        resume=(job.out / "checkpoint.pt").exists(),
+        resume=(job.out / CHECKPOINT).exists(),
         quiet=job.quiet,
         log=_printer(job.quiet),
         first_task_out=job.out / FIRST_TASK if job.keep_first_task else None,
@@ -358,7 +359,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     train, test = load_tasks(cfg, root)
     results = train_run(cfg, out, train, test, resume=args.resume, quiet=args.quiet, log=_printer(args.quiet))
     model = DepthPoseModel.from_config(cfg.model.replace(pretrained=""))
-    model.load_state_dict(load_checkpoint(out / "checkpoint.pt")["working"])
+    model.load_state_dict(load_checkpoint(out / CHECKPOINT)["working"])
     summary = results["models"]["working"]["summary"]
     info = {
         "command": "minidepthcl " + " ".join(sys.argv[1:]) if sys.argv[1:] else "minidepthcl pretrain",

@@ -20,7 +20,7 @@ from multiprocessing import get_context
 from pathlib import Path
 
 from minidepthcl.config import RunConfig, to_dict
-from minidepthcl.continual.trainer import shares_first_task
+from minidepthcl.continual.trainer import CHECKPOINT, shares_first_task
 
 #: The end-of-first-task checkpoint a donor run keeps in its directory.
 FIRST_TASK = "first-task.pt"
@@ -49,7 +49,7 @@ class Job:
     @property
     def start_from(self) -> Path | None:
         """The checkpoint to start from: the donor's first task, unless this run has a checkpoint."""
-        if self.donor is None or (self.out / "checkpoint.pt").exists():
+        if self.donor is None or (self.out / CHECKPOINT).exists():
             return None
         return self.donor / FIRST_TASK
 
@@ -69,7 +69,7 @@ def share_first_tasks(jobs: list[Job]) -> None:
     Only runs of more than one task that would train (not finished, no checkpoint of their own) take a donor.
     """
     for i, job in enumerate(jobs):
-        if len(job.cfg.data.tasks) < 2 or job.cfg.method.joint or (job.out / "checkpoint.pt").exists():
+        if len(job.cfg.data.tasks) < 2 or job.cfg.method.joint or (job.out / CHECKPOINT).exists():
             continue
         for other in jobs[:i]:
             if other.donor is None and shares_first_task(to_dict(other.cfg), to_dict(job.cfg)):

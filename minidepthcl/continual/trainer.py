@@ -36,7 +36,7 @@ from minidepthcl.continual.step import LossSettings, compute_losses, prepare_inp
 from minidepthcl.data.tasks import ConcatTask, TaskSource
 from minidepthcl.errors import CheckpointError
 from minidepthcl.evaluation.evaluate import per_image_errors
-from minidepthcl.io import atomic_torch_save, load_checkpoint
+from minidepthcl.io import atomic_torch_save, atomic_write_bytes, load_checkpoint
 from minidepthcl.models import DepthPoseModel
 from minidepthcl.ops.memory import ema_step_
 
@@ -197,8 +197,9 @@ class Trainer:
             self.progress = Progress(task=task_idx + 1, global_step=self.progress.global_step)
             self.optimizer = self._new_optimizer()  # the next task starts afresh (lr reset, new Adam moments)
             self.save_checkpoint()
-            if task_idx == 0 and self.first_task_out is not None:
-                self.save_checkpoint(self.first_task_out)
+            if task_idx == 0 and self.first_task_out is not None and self.dist.is_main:
+                # the checkpoint just written, copied (atomically: other runs wait for this file to appear)
+                atomic_write_bytes(self.first_task_out, (self.out_dir / CHECKPOINT).read_bytes())
         if self.dist.enabled:
             models = {"working": self.working, "context": self.context}
             sums = {
@@ -354,9 +355,8 @@ class Trainer:
             )
 
     # ------------------------------------------------------------------------------------------ checkpoint
-    def save_checkpoint(self, path: str | Path | None = None) -> None:
-        """Everything a resume needs, written atomically by rank 0 (every rank's buffer included) to ``path``
-        (default ``out_dir/checkpoint.pt``)."""
+    def save_checkpoint(self) -> None:
+        """Everything a resume needs, written atomically by rank 0 (every rank's buffer included)."""
         p = self.progress
         distributed.broadcast_buffers_(self.working, self.dist)
         buffers = distributed.all_gather(None if self.buffer is None else self.buffer.state_dict(), self.dist)
@@ -382,7 +382,7 @@ class Trainer:
             "loss_sums": self._loss_sums,
             "torch_rng": torch.get_rng_state(),
         }
-        atomic_torch_save(state, self.out_dir / CHECKPOINT if path is None else Path(path))
+        atomic_torch_save(state, self.out_dir / CHECKPOINT)
         distributed.barrier(self.dist)
 
     def resume(self, path: str | Path | None = None) -> None:
