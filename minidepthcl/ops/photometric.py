@@ -202,13 +202,16 @@ def _photometric_error_plain(target: Tensor, pred: Tensor, rho: float) -> Tensor
 CPU_CHUNK_ELEMENTS = 1 << 19
 
 
-def _chunk_dim(target: Tensor, pred: Tensor) -> int:
-    """The leading dimension of ``pred`` to split: the outermost one that ``target`` does not broadcast over
-    (slicing both keeps the target's moments pooled once), else the largest."""
+def _chunk_dim(target: Tensor, pred: Tensor) -> tuple[int, int | None]:
+    """The leading dimension of ``pred`` to split, and ``target``'s matching dimension (None: broadcast, not
+    sliced): the outermost one that ``target`` does not broadcast over (slicing both keeps the target's
+    moments pooled once), else the largest."""
     lead = pred.ndim - 3
     offset = pred.ndim - target.ndim
     shared = [d for d in range(lead) if d >= offset and target.shape[d - offset] == pred.shape[d] > 1]
-    return shared[0] if shared else max(range(lead), key=lambda d: pred.shape[d])
+    if shared:
+        return shared[0], shared[0] - offset
+    return max(range(lead), key=lambda d: pred.shape[d]), None
 
 
 def _photometric_error(target: Tensor, pred: Tensor, rho: float) -> Tensor:
@@ -223,14 +226,12 @@ def _photometric_error(target: Tensor, pred: Tensor, rho: float) -> Tensor:
     rho = float(rho)
     if pred.device.type != "cpu" or pred.ndim < 4 or pred.numel() <= CPU_CHUNK_ELEMENTS:
         return _PhotometricError.apply(target, pred, rho)
-    d = _chunk_dim(target, pred)
+    d, td = _chunk_dim(target, pred)
     n = pred.shape[d]
     step = max(1, n // -(-pred.numel() // CPU_CHUNK_ELEMENTS))  # slices per chunk: at most the budget
-    td = d - (pred.ndim - target.ndim)
-    sliced = td >= 0 and target.shape[td] == n
     parts = [
         _PhotometricError.apply(
-            target.narrow(td, i, min(step, n - i)) if sliced else target,
+            target if td is None else target.narrow(td, i, min(step, n - i)),
             pred.narrow(d, i, min(step, n - i)),
             rho,
         )
