@@ -50,6 +50,7 @@ __all__ = [
     "plasticity",
     "spto",
     "stability",
+    "valid_mask",
 ]
 
 
@@ -59,6 +60,25 @@ def _masked_median(x: Tensor, valid: Tensor, count: Tensor) -> Tensor:
     lo = ((count - 1) // 2)[:, None]
     hi = (count // 2)[:, None]
     return (s.gather(1, lo) + s.gather(1, hi))[:, 0] / 2
+
+
+def valid_mask(
+    gt: Tensor, min_depth: float, max_depth: float, crop: str | Sequence[float] | None = None
+) -> Tensor:
+    """Torch mirror of :func:`minidepthcl.reference.metrics.valid_mask`: boolean ``(B, 1, H, W)``. Raises
+    when an image has no valid pixel; that check reads the mask, so it syncs once on CUDA."""
+    check_float("gt", gt)
+    dims = check_shape("gt", gt, ("B", 1, "H", "W"))
+    check_depth_range(min_depth, max_depth)
+    in_crop = torch.from_numpy(_crop_mask(dims["H"], dims["W"], crop)).to(gt.device)
+    # The range test in float64 as the reference's (a float32 0.1 is > 0.1 in float64 but not in float32).
+    g = gt if gt.device.type == "mps" else gt.to(torch.float64)
+    valid = torch.isfinite(g) & (g > min_depth) & (g < max_depth) & in_crop
+    empty = (~valid.reshape(dims["B"], -1).any(dim=1)).nonzero()
+    if len(empty):
+        b = int(empty[0, 0])
+        raise ValueError(f"gt: image {b} has no valid pixel in ({min_depth}, {max_depth}) inside the crop")
+    return valid
 
 
 def depth_errors(
@@ -93,19 +113,11 @@ def depth_errors(
         check_finite("pred", all_finite(pred))
         check_positive("pred", all_positive(pred))
     B = dims["B"]
-    in_crop = torch.from_numpy(_crop_mask(dims["H"], dims["W"], crop)).to(gt.device).reshape(1, -1)
-
+    valid = valid_mask(gt, min_depth, max_depth, crop).reshape(B, -1)
+    count = valid.sum(dim=1)
     dtype = float_dtype(gt, pred)
     g = gt.to(dtype).reshape(B, -1)
     p = pred.to(dtype).reshape(B, -1)
-    # The range test in float64 as the reference's (a float32 0.1 is > 0.1 in float64 but not in float32).
-    g_cmp = g if g.device.type == "mps" else g.to(torch.float64)
-    valid = torch.isfinite(g_cmp) & (g_cmp > min_depth) & (g_cmp < max_depth) & in_crop
-    count = valid.sum(dim=1)
-    empty = (count == 0).nonzero()
-    if len(empty):
-        b = int(empty[0, 0])
-        raise ValueError(f"gt: image {b} has no valid pixel in ({min_depth}, {max_depth}) inside the crop")
     g = torch.where(valid, g, torch.ones_like(g))  # safe values where invalid (masked out of every mean)
     p = torch.where(valid, p, torch.ones_like(p))
     if median_scaling:

@@ -62,6 +62,26 @@ def _crop_mask(height: int, width: int, crop: str | Sequence[float] | None) -> n
     return mask
 
 
+def valid_mask(
+    gt: np.ndarray, min_depth: float, max_depth: float, crop: str | Sequence[float] | None = None
+) -> np.ndarray:
+    """The pixels :func:`depth_errors` scores (its step 1), boolean ``(B, 1, H, W)`` for ``gt`` ``(B, 1, H,
+    W)``: finite, inside ``(min_depth, max_depth)`` and inside the crop. Raises if an image has none.
+
+    >>> valid_mask(np.array([0.0, 1.0, 9.0, np.nan]).reshape(1, 1, 2, 2), 0.1, 5.0).ravel().tolist()
+    [False, True, False, False]
+    """
+    check_float("gt", gt)
+    dims = check_shape("gt", gt, ("B", 1, "H", "W"))
+    check_depth_range(min_depth, max_depth)
+    in_crop = _crop_mask(dims["H"], dims["W"], crop)
+    finite_gt = np.where(np.isfinite(gt), gt, 0.0)  # NaN / inf compare as invalid without warnings
+    valid = np.isfinite(gt) & (finite_gt > min_depth) & (finite_gt < max_depth) & in_crop
+    for b in np.flatnonzero(~valid.reshape(dims["B"], -1).any(1)):
+        raise ValueError(f"gt: image {b} has no valid pixel in ({min_depth}, {max_depth}) inside the crop")
+    return valid
+
+
 def _compute_errors(gt: np.ndarray, pred: np.ndarray) -> dict[str, float]:
     """monodepth2's ``compute_errors`` on the valid pixels of one image (1D arrays, both > 0)."""
     thresh = np.maximum(gt / pred, pred / gt)
@@ -125,20 +145,12 @@ def depth_errors(
     check_bool("median_scaling", median_scaling)
     check_finite("pred", bool(np.isfinite(pred).all()))
     check_positive("pred", bool((pred > 0).all()))
-    in_crop = _crop_mask(dims["H"], dims["W"], crop)
-
+    valid = valid_mask(gt, min_depth, max_depth, crop)
     gt = np.asarray(gt, dtype=np.float64)
     pred = np.asarray(pred, dtype=np.float64)
-    finite_gt = np.where(np.isfinite(gt), gt, 0.0)  # NaN / inf compare as invalid without warnings
     per_image = []
     for b in range(dims["B"]):
-        g = finite_gt[b, 0]
-        valid = np.isfinite(gt[b, 0]) & (g > min_depth) & (g < max_depth) & in_crop
-        if not valid.any():
-            raise ValueError(
-                f"gt: image {b} has no valid pixel in ({min_depth}, {max_depth}) inside the crop"
-            )
-        g, p = g[valid], pred[b, 0][valid]
+        g, p = gt[b, 0][valid[b, 0]], pred[b, 0][valid[b, 0]]
         if median_scaling:
             p = p * (np.median(g) / np.median(p))
         per_image.append(_compute_errors(g, np.clip(p, min_depth, max_depth)))

@@ -80,6 +80,7 @@ __all__ = [
     "transform_points_inputs",
     "translations",
     "upsampled_depths_inputs",
+    "valid_mask_inputs",
     "view_synthesis_inputs",
 ]
 
@@ -633,6 +634,13 @@ def depth_errors_inputs(draw: st.DrawFn) -> dict[str, Any]:
 
 
 @st.composite
+def valid_mask_inputs(draw: st.DrawFn) -> dict[str, Any]:
+    """Inputs of ``metrics.valid_mask``: the GT, range and crop of :func:`depth_errors_inputs`."""
+    case = draw(depth_errors_inputs())
+    return {key: case[key] for key in ("gt", "min_depth", "max_depth", "crop")}
+
+
+@st.composite
 def task_matrices(draw: st.DrawFn, min_tasks: int = 1, max_tasks: int = 5) -> np.ndarray:
     """``(n_t, n_t)`` task-wise matrices: values in [0, 10] on and below the diagonal, NaN above."""
     n = draw(st.integers(min_tasks, max_tasks))
@@ -680,6 +688,7 @@ INPUTS: dict[str, Callable[..., st.SearchStrategy[dict[str, Any]]]] = {
     "memory.ema_update": ema_update_inputs,
     "memory.ema_step": ema_step_inputs,
     "metrics.depth_errors": depth_errors_inputs,
+    "metrics.valid_mask": valid_mask_inputs,
     "metrics.final_average": _matrix_inputs(1),
     "metrics.overall_average": _matrix_inputs(1),
     "metrics.plasticity": _matrix_inputs(1),

@@ -337,6 +337,10 @@ CASES = [
         TypeError,
         "median_scaling",
     ),
+    ("valid_mask gt ndim", lambda: metrics.valid_mask(DEPTH[0], 0.1, 80), ValueError, "gt"),
+    ("valid_mask range", lambda: metrics.valid_mask(DEPTH, 80, 10), ValueError, "min_depth"),
+    ("valid_mask crop name", lambda: metrics.valid_mask(DEPTH, 0.1, 80, crop="eigen"), ValueError, "crop"),
+    ("valid_mask no valid", lambda: metrics.valid_mask(DEPTH * 100, 0.1, 80), ValueError, "gt: image 0"),
     (
         "depth_errors no valid",
         lambda: metrics.depth_errors(DEPTH * 100, DEPTH, 0.1, 80),

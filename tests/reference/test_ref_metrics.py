@@ -22,6 +22,7 @@ from minidepthcl.reference.metrics import (
     plasticity,
     spto,
     stability,
+    valid_mask,
 )
 
 GT_2x2 = np.array([[1.0, 2.0], [4.0, 8.0]]).reshape(1, 1, 2, 2)
@@ -163,6 +164,22 @@ def test_depth_errors_image_without_valid_pixel():
     gt[1] = 0.0
     with pytest.raises(ValueError, match="gt: image 1 has no valid pixel"):
         depth_errors(gt, np.ones_like(gt), 0.1, 80.0)
+
+
+def test_valid_mask_is_the_set_of_pixels_depth_errors_scores():
+    # 2 x 4 GT, range (0.1, 10): 0, negative, NaN, inf, 10 (the bound itself) and 0.1 are invalid; the tuple
+    # crop keeps columns int(0.25 * 4) = 1 .. int(1.0 * 4) = 4 of both rows
+    gt = np.array([[0.0, 5.0, -1.0, np.nan], [np.inf, 10.0, 0.1, 2.0]]).reshape(1, 1, 2, 4)
+    expected = np.array([[False, True, False, False], [False, False, False, True]])
+    assert valid_mask(gt, 0.1, 10.0)[0, 0].tolist() == expected.tolist()
+    cropped = valid_mask(gt, 0.1, 10.0, crop=(0.0, 1.0, 0.25, 1.0))
+    assert cropped[0, 0].tolist() == expected.tolist()  # the valid pixels are in columns 1 and 3
+    assert not valid_mask(gt, 0.1, 10.0, crop=(0.0, 1.0, 0.5, 1.0))[0, 0, 0, 1]
+    # abs_rel over exactly these pixels (pred 1 everywhere, no scaling): (|5 - 1| / 5 + |2 - 1| / 2) / 2
+    e = depth_errors(gt, np.ones_like(gt), 0.1, 10.0, median_scaling=False)
+    assert e["abs_rel"].tolist() == [(0.8 + 0.5) / 2]
+    with pytest.raises(ValueError, match="gt: image 0 has no valid pixel"):
+        valid_mask(np.zeros((1, 1, 2, 2)), 0.1, 10.0)
 
 
 # ----------------------------------------------------------------------------------------- CL metrics
