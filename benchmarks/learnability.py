@@ -16,7 +16,11 @@ fraction of pixels at the 0.1 m floor, so a collapsed or sideways-moving pose ne
 
     python benchmarks/learnability.py --seeds 0 1 2 --joint --out benchmarks/results/learnability
 
-Writes ``learnability.json``, ``learnability.md`` and ``learnability.png`` into ``--out``.
+Writes ``learnability.json``, ``learnability.md`` and ``learnability.png`` into ``--out``. ``--merge`` pools
+reports of seeds run in separate processes; ``--compare`` sets the curves of recipe variants side by side:
+
+    python benchmarks/learnability.py --domains nyuv2 --seeds 0 --out DIR \\
+        --compare recipe=benchmarks/results/learnability/learnability.json variant-a.json variant-b.json
 """
 
 from __future__ import annotations
@@ -253,11 +257,24 @@ def main(argv: list[str] | None = None) -> int:
         help="train nothing: combine learnability.json files of the same preset and --set (e.g. seeds run in "
         "parallel processes) and write the outputs for all of them into --out",
     )
+    p.add_argument(
+        "--compare",
+        nargs="+",
+        metavar="[LABEL=]JSON",
+        help="train nothing: plot and tabulate the curves of one domain (the first of --domains, seeds "
+        "--seeds) of several learnability.json files, e.g. recipe variants (labels: LABEL or the file name), "
+        "into --out",
+    )
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.merge:
         return write_report(merge([json.loads(Path(f).read_text()) for f in args.merge]), out)
+    if args.compare:
+        pairs = [f.split("=", 1) if "=" in f else (Path(f).stem, f) for f in args.compare]
+        reports = [json.loads(Path(f).read_text()) for _, f in pairs]
+        rows = compare(reports, [label for label, _ in pairs], args.domains[0], args.seeds)
+        return write_comparison(rows, args.domains[0], out)
     base = build_config(args.preset, "nct", sets=[f"data.tasks={json.dumps(args.domains)}", *args.set])
     root = ensure_data(base)
     report: dict[str, Any] = {"preset": args.preset, "seeds": args.seeds, "set": args.set, "domains": {}}
@@ -330,6 +347,87 @@ def write_report(report: dict[str, Any], out: Path) -> int:
     atomic_write_bytes(out / "learnability.md", md.encode())
     plot(report, out / "learnability.png")
     print(md)
+    return 0
+
+
+def compare(
+    reports: list[dict[str, Any]], labels: list[str], domain: str, seeds: list[int]
+) -> list[dict[str, Any]]:
+    """One row per report (recipe variants, e.g. runs with different ``--set``) for ``domain``: the median
+    over seeds of abs_rel after every epoch, its last value, and that value over the report's own constant
+    baseline (variants of the synthetic data have test sets, and so baselines, of their own)."""
+    rows = []
+    for report, label in zip(reports, labels):
+        if domain not in report["domains"]:
+            raise SystemExit(
+                f"--compare: {label} has no domain {domain!r} (it has {list(report['domains'])})"
+            )
+        dom = report["domains"][domain]
+        runs = [r for r in dom["runs"] if r["seed"] in seeds]
+        if not runs:
+            raise SystemExit(f"--compare: {label} has no run of seeds {seeds} for {domain}")
+        curves = [[p[domain]["abs_rel"] for p in r["curve"]] for r in runs]
+        curve = np.median(np.array(curves), 0).tolist()  # a report's seeds share the epochs
+        constant = dom["baselines"]["constant"]["abs_rel"]
+        rows.append(
+            {
+                "label": label,
+                "set": [x for x in report["set"] if x != "threads=1"],
+                "seeds": [r["seed"] for r in runs],
+                "curve": curve,
+                "steps": [report["steps_per_task"] * (e + 1) // report["epochs"] for e in range(len(curve))],
+                "abs_rel": curve[-1],
+                "constant": constant,
+                "per_pixel_median": dom["baselines"]["per_pixel_median"]["abs_rel"],
+                "over_constant": curve[-1] / constant,
+            }
+        )
+    return rows
+
+
+def write_comparison(rows: list[dict[str, Any]], domain: str, out: Path) -> int:
+    """``compare-<domain>.md`` and ``.png`` (abs_rel per epoch, and over each variant's constant baseline)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    md = [
+        f"{domain}: abs_rel after the last epoch (median over seeds) of each variant, and over its own "
+        "constant baseline (the target: < 0.6).",
+        "",
+        "| variant | --set | seeds | abs_rel | constant | per-pixel median | abs_rel / constant |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        sets = " ".join(f"`{x}`" for x in r["set"]) or "--"
+        md.append(
+            f"| {r['label']} | {sets} | {r['seeds']} | {r['abs_rel']:.3f} | {r['constant']:.3f} "
+            f"| {r['per_pixel_median']:.3f} | {r['over_constant']:.2f} |"
+        )
+    text = "\n".join(md) + "\n"
+    atomic_write_bytes(out / f"compare-{domain}.md", text.encode())
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for k, r in enumerate(rows):
+        x = r["steps"]
+        style = "-" if k < 10 else "--"
+        axes[0].plot(x, r["curve"], style, color=f"C{k % 10}", label=r["label"])
+        axes[1].plot(x, np.array(r["curve"]) / r["constant"], style, color=f"C{k % 10}", label=r["label"])
+    axes[0].axhline(
+        0.6 * rows[0]["constant"], color="grey", ls="--", lw=0.8, label=f"0.6 x constant ({rows[0]['label']})"
+    )
+    axes[1].axhline(0.6, color="grey", ls="--", lw=0.8, label="target 0.6")
+    axes[0].set_ylabel("test abs_rel")
+    axes[1].set_ylabel("test abs_rel / constant baseline")
+    for ax in axes:
+        ax.set_xlabel("training steps (evaluated after every epoch)")
+        ax.set_title(domain)
+    axes[0].legend(fontsize=6, loc="upper right", handles=axes[0].get_lines()[-1:])
+    axes[1].legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    fig.savefig(out / f"compare-{domain}.png", dpi=110)
+    plt.close(fig)
+    print(text)
     return 0
 
 

@@ -66,3 +66,26 @@ def test_merge_refuses_reports_of_different_settings(tmp_path):
     b.write_text(json.dumps(_report(1, [0.3], ["train.lr=1e-3"])))
     with pytest.raises(SystemExit, match="differ in 'set'"):
         lm.main(["--merge", str(a), str(b), "--out", str(tmp_path / "m")])
+
+
+def test_compare_tabulates_variants_against_their_own_constant_baseline(tmp_path):
+    lm = _module()
+    a, b = tmp_path / "a.json", tmp_path / "variant-b.json"
+    a.write_text(json.dumps(_report(0, [0.5, 0.36])))  # constant 0.6 -> 0.60
+    other = _report(0, [0.4, 0.27], ["train.lr=1e-3"])
+    # a data variant: a test set, and so a constant baseline, of its own
+    other["domains"]["kitti"]["baselines"]["constant"]["abs_rel"] = 0.3
+    b.write_text(json.dumps(other))
+    out = tmp_path / "cmp"
+    argv = ["--domains", "kitti", "--seeds", "0", "--out", str(out), "--compare", f"recipe={a}", str(b)]
+    assert lm.main(argv) == 0
+    md = (out / "compare-kitti.md").read_text()
+    assert "| recipe | -- | [0] | 0.360 | 0.600 | 0.300 | 0.60 |" in md
+    assert "| variant-b | `train.lr=1e-3` | [0] | 0.270 | 0.300 | 0.300 | 0.90 |" in md
+    assert (out / "compare-kitti.png").stat().st_size > 0
+    rows = lm.compare([_report(0, [0.5, 0.3]), _report(1, [0.7, 0.5])], ["x", "y"], "kitti", [0, 1])
+    assert [r["steps"] for r in rows] == [[50, 100], [50, 100]]  # 100 steps per task over 2 epochs
+    with pytest.raises(SystemExit, match="no domain 'nyuv2'"):
+        lm.compare([_report(0, [0.3])], ["x"], "nyuv2", [0])
+    with pytest.raises(SystemExit, match="no run of seeds \\[5\\]"):
+        lm.compare([_report(0, [0.3])], ["x"], "kitti", [5])
