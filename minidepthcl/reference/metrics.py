@@ -77,7 +77,9 @@ def valid_mask(
     in_crop = _crop_mask(dims["H"], dims["W"], crop)
     finite_gt = np.where(np.isfinite(gt), gt, 0.0)  # NaN / inf compare as invalid without warnings
     valid = np.isfinite(gt) & (finite_gt > min_depth) & (finite_gt < max_depth) & in_crop
-    for b in np.flatnonzero(~valid.reshape(dims["B"], -1).any(1)):
+    empty = np.flatnonzero(~valid.reshape(dims["B"], -1).any(1))
+    if len(empty):
+        b = int(empty[0])
         raise ValueError(f"gt: image {b} has no valid pixel in ({min_depth}, {max_depth}) inside the crop")
     return valid
 

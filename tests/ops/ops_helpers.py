@@ -32,7 +32,7 @@ from hypothesis import HealthCheck, settings
 
 from minidepthcl.reference import camera as rcam
 from minidepthcl.reference import photometric as rphot
-from minidepthcl.reference.metrics import _crop_mask
+from minidepthcl.reference.metrics import valid_mask
 from minidepthcl.testing import assert_close
 
 DEVICES = [
@@ -190,13 +190,11 @@ def compare_depth_errors(dtype: torch.dtype):
 def _threshold_slack(case) -> dict[int, np.ndarray]:
     """Per image, the fraction of valid pixels whose threshold ratio is within 1e-4 of ``1.25^k``."""
     gt, pred, lo, hi = case["gt"], case["pred"], case["min_depth"], case["max_depth"]
-    B, _, H, W = gt.shape
-    crop = _crop_mask(H, W, case["crop"])
+    B = gt.shape[0]
+    valid = valid_mask(gt, lo, hi, case["crop"])
     slack = {k: np.zeros(B) for k in (1, 2, 3)}
     for b in range(B):
-        g = np.where(np.isfinite(gt[b, 0]), gt[b, 0], 0.0)
-        valid = np.isfinite(gt[b, 0]) & (g > lo) & (g < hi) & crop
-        g, p = g[valid], pred[b, 0][valid]
+        g, p = gt[b, 0][valid[b, 0]], pred[b, 0][valid[b, 0]]
         if case["median_scaling"]:
             p = p * (np.median(g) / np.median(p))
         p = np.clip(p, lo, hi)
