@@ -29,15 +29,12 @@ from typing import Any
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from minidepthcl.cli import ensure_data
-from minidepthcl.data.tasks import TaskSource
 from minidepthcl.errors import ConfigError, MiniDepthCLError
-from minidepthcl.evaluation.evaluate import predict_depth
+from minidepthcl.evaluation.evaluate import predict_test_set
 from minidepthcl.experiment import load_run, load_tasks
 from minidepthcl.io import atomic_write_bytes, atomic_write_json
-from minidepthcl.models import DepthPoseModel
 from minidepthcl.reference.metrics import depth_errors, valid_mask
 
 ROWS = ("top", "middle", "bottom")
@@ -143,25 +140,6 @@ def breakdown(
     return out
 
 
-@torch.no_grad()
-def predictions(
-    model: DepthPoseModel, task: TaskSource, min_depth: float, max_depth: float, batch_size: int = 16
-) -> tuple[np.ndarray, np.ndarray]:
-    """GT ``(N, 1, H, W)`` and the model's depth at the GT resolution for every image of a test set."""
-    gts, preds = [], []
-    for start in range(0, len(task), batch_size):
-        batch = task.batch(np.arange(start, min(start + batch_size, len(task))))
-        if "depth" not in batch:
-            raise ConfigError(f"--tasks: {task.name} has no ground-truth depth")
-        pred = predict_depth(model, batch["frames"][:, 1].float().div_(255.0), min_depth, max_depth)
-        gt = batch["depth"]
-        if pred.shape[-2:] != gt.shape[-2:]:
-            pred = F.interpolate(pred, size=gt.shape[-2:], mode="bilinear", align_corners=False)
-        gts.append(gt.double().numpy())
-        preds.append(pred.double().numpy())
-    return np.concatenate(gts), np.concatenate(preds)
-
-
 def to_markdown(report: dict[str, Any]) -> str:
     """The report as markdown tables, one section per test set."""
     lines = [f"# Error breakdown: {report['run']} ({report['model']} model)", ""]
@@ -215,7 +193,10 @@ def main(argv: list[str] | None = None) -> int:
         for task in tests:
             if args.tasks and task.name not in args.tasks:
                 continue
-            gt, pred = predictions(model, task, run.config.model.min_depth, run.config.model.max_depth)
+            batches = predict_test_set(
+                model, task, min_depth=run.config.model.min_depth, max_depth=run.config.model.max_depth
+            )
+            gt, pred = (torch.cat(x).double().numpy() for x in zip(*batches))
             index = getattr(task, "index", None)
             sequence = None if index is None else index[:, 0].numpy()
             ev = task.eval

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 import torch
 import torch.nn.functional as F
 
 from minidepthcl.data.tasks import TaskSource
+from minidepthcl.errors import DataError
 from minidepthcl.models import DepthPoseModel
 from minidepthcl.ops import camera, metrics
 
@@ -23,6 +26,36 @@ def predict_depth(
 
 
 @torch.no_grad()
+def predict_test_set(
+    model: DepthPoseModel,
+    task: TaskSource,
+    device: torch.device | str = "cpu",
+    batch_size: int = 16,
+    min_depth: float = 0.1,
+    max_depth: float = 100.0,
+    indices: np.ndarray | None = None,
+) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+    """``(gt, pred)`` batches of test images ``indices`` (default: all), both ``(B, 1, H, W)`` on ``device``:
+    the GT depth and the model's depth resized to the GT resolution. The model is in eval mode while the
+    batches are drawn, then restored."""
+    indices = np.arange(len(task)) if indices is None else np.asarray(indices)
+    was_training = model.training
+    model.eval()
+    try:
+        for start in range(0, len(indices), batch_size):
+            batch = task.batch(indices[start : start + batch_size])
+            if "depth" not in batch:
+                raise DataError(f"task: {task.name} has no ground-truth depth (a test split is needed)")
+            images = batch["frames"][:, 1].to(device).float().div_(255.0)
+            pred = predict_depth(model, images, min_depth, max_depth)
+            gt = batch["depth"].to(device)
+            if pred.shape[-2:] != gt.shape[-2:]:
+                pred = F.interpolate(pred, size=gt.shape[-2:], mode="bilinear", align_corners=False)
+            yield gt, pred
+    finally:
+        model.train(was_training)
+
+
 def per_image_errors(
     model: DepthPoseModel,
     task: TaskSource,
@@ -34,31 +67,16 @@ def per_image_errors(
 ) -> dict[str, np.ndarray]:
     """The 7 depth metrics of every test image (``indices``: a subset, e.g. one rank's shard).
 
-    Predictions are resized to the GT resolution if they differ, median-scaled per image and clamped to the
-    task's range ``task.eval`` (DESIGN.md, "The CUDE protocol and metrics"). The model is put in eval mode,
-    then restored.
+    Predictions (:func:`predict_test_set`) are median-scaled per image and clamped to the task's range
+    ``task.eval`` (DESIGN.md, "The CUDE protocol and metrics").
     """
-    indices = np.arange(len(task)) if indices is None else np.asarray(indices)
-    was_training = model.training
-    model.eval()
     per_image: dict[str, list[np.ndarray]] = {name: [np.zeros(0)] for name in metrics.METRIC_NAMES}
-    try:
-        for start in range(0, len(indices), batch_size):
-            batch = task.batch(indices[start : start + batch_size])
-            if "depth" not in batch:
-                raise ValueError(f"task: {task.name} has no ground-truth depth (a test split is needed)")
-            images = batch["frames"][:, 1].to(device).float().div_(255.0)
-            pred = predict_depth(model, images, min_depth, max_depth)
-            gt = batch["depth"].to(device)
-            if pred.shape[-2:] != gt.shape[-2:]:
-                pred = F.interpolate(pred, size=gt.shape[-2:], mode="bilinear", align_corners=False)
-            errors = metrics.depth_errors(
-                gt.double(), pred.double(), task.eval.min_depth, task.eval.max_depth, crop=task.eval.crop
-            )
-            for name in metrics.METRIC_NAMES:
-                per_image[name].append(errors[name].cpu().numpy())
-    finally:
-        model.train(was_training)
+    for gt, pred in predict_test_set(model, task, device, batch_size, min_depth, max_depth, indices):
+        errors = metrics.depth_errors(
+            gt.double(), pred.double(), task.eval.min_depth, task.eval.max_depth, crop=task.eval.crop
+        )
+        for name in metrics.METRIC_NAMES:
+            per_image[name].append(errors[name].cpu().numpy())
     return {name: np.concatenate(v) for name, v in per_image.items()}
 
 

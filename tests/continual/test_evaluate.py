@@ -1,0 +1,38 @@
+"""``evaluation.predict_test_set``: the batches every evaluation reads (per_image_errors, error_breakdown)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from conftest import fake_task
+
+from minidepthcl.errors import DataError
+from minidepthcl.evaluation.evaluate import per_image_errors, predict_depth, predict_test_set
+from minidepthcl.models import DepthPoseModel
+
+
+def test_batches_cover_the_indices_at_gt_resolution_and_restore_the_mode():
+    torch.manual_seed(0)
+    model = DepthPoseModel.from_config("smoke").train()
+    task = fake_task("nyuv2", 0, "test", n_seq=2)  # 2 x 4 triplets
+    batches = list(predict_test_set(model, task, batch_size=3, indices=np.array([5, 0, 7, 2])))
+    assert [gt.shape[0] for gt, _ in batches] == [3, 1]
+    assert all(pred.shape == gt.shape and gt.shape[1:] == (1, 48, 160) for gt, pred in batches)
+    assert model.training  # put back as it was
+    gt, pred = (torch.cat(x) for x in zip(*batches))
+    sample = task.batch([5, 0, 7, 2])
+    assert torch.equal(gt, sample["depth"])
+    with torch.no_grad():
+        expected = predict_depth(model.eval(), sample["frames"][:, 1].float() / 255.0)
+    assert torch.allclose(pred, expected, rtol=1e-5, atol=1e-6)
+    # per_image_errors scores exactly these batches
+    errors = per_image_errors(model, task, batch_size=3, indices=np.array([5, 0, 7, 2]))
+    assert errors["abs_rel"].shape == (4,)
+
+
+def test_a_split_without_depth_is_a_named_data_error():
+    model = DepthPoseModel.from_config("smoke")
+    with pytest.raises(DataError, match="task: vkitti2 has no ground-truth depth"):
+        next(predict_test_set(model, fake_task("vkitti2", 0, "train")))
+    assert model.training
