@@ -12,8 +12,9 @@ For every test set of a run directory (``minidepthcl train`` / ``reproduce`` out
   pixels, mean relative error and mean ``log(pred / gt)`` (> 0: predicted too far), after median scaling;
 * **by image row**: the same error in the top, middle and bottom third of the image.
 
-Every number is computed on the pixels :func:`minidepthcl.reference.metrics.valid_mask` selects, and the
-per-image abs_rel is :func:`minidepthcl.reference.metrics.depth_errors`' (the run's own metric).
+Every number is computed on the pixels :func:`minidepthcl.reference.metrics.valid_mask` selects, with the
+scaling and clamp of :func:`minidepthcl.reference.metrics.depth_errors` (the run's own metric: the per-image
+abs_rel is the same number, which the tests check).
 
     python benchmarks/error_breakdown.py runs/nyuv2 --tasks nyuv2
 
@@ -79,11 +80,10 @@ def breakdown(
         raise ConfigError(f"bins: expected an integer >= 1, got {bins!r}")
     gt, pred = np.asarray(gt, np.float64), np.asarray(pred, np.float64)
     valid = valid_mask(gt, min_depth, max_depth, crop)
-    per_image = depth_errors(gt, pred, min_depth, max_depth, crop=crop)["abs_rel"]
     constant = depth_errors(gt, np.ones_like(gt), min_depth, max_depth, crop=crop)["abs_rel"]
     H = gt.shape[2]
     row_band = np.minimum(np.arange(H) * len(ROWS) // H, len(ROWS) - 1)
-    g_all, e_all, log_all, band_all, best, scale_log = [], [], [], [], [], []
+    g_all, e_all, log_all, band_all, per_image, best, scale_log = [], [], [], [], [], [], []
     for b in range(len(gt)):
         m = valid[b, 0]
         g, p = gt[b, 0][m], pred[b, 0][m]
@@ -94,22 +94,26 @@ def breakdown(
         scale_log.append(abs(np.log(s_median / s_best)))
         g_all.append(g)
         e_all.append(np.abs(scaled - g) / g)
+        per_image.append(e_all[-1].mean())  # depth_errors' abs_rel: the same scaling and clamp
         log_all.append(np.log(scaled / g))
         band_all.append(np.broadcast_to(row_band[:, None], m.shape)[m])
     g_all, e_all, log_all, band_all = (np.concatenate(x) for x in (g_all, e_all, log_all, band_all))
+    per_image = np.array(per_image)
 
     edges = np.quantile(g_all, np.linspace(0, 1, bins + 1))
     which = np.clip(np.searchsorted(edges, g_all, side="right") - 1, 0, bins - 1)
-    by_depth = [
-        {
-            "gt_from": float(edges[k]),
-            "gt_to": float(edges[k + 1]),
-            "pixels": float(np.mean(which == k)),
-            "rel_error": float(e_all[which == k].mean()) if (which == k).any() else float("nan"),
-            "log_ratio": float(log_all[which == k].mean()) if (which == k).any() else float("nan"),
-        }
-        for k in range(bins)
-    ]
+    by_depth = []
+    for k in range(bins):
+        inside = which == k  # empty only when ties make two edges equal
+        by_depth.append(
+            {
+                "gt_from": float(edges[k]),
+                "gt_to": float(edges[k + 1]),
+                "pixels": float(inside.mean()),
+                "rel_error": float(e_all[inside].mean()) if inside.any() else float("nan"),
+                "log_ratio": float(log_all[inside].mean()) if inside.any() else float("nan"),
+            }
+        )
     by_row = {
         name: {"pixels": float(np.mean(band_all == k)), "rel_error": float(e_all[band_all == k].mean())}
         for k, name in enumerate(ROWS)
