@@ -24,6 +24,8 @@ SEQUENCES: dict[str, tuple[str, ...]] = {
     "cude5": ("vkitti2", "kitti", "nyuv2", "cityscapes", "ddad"),
     "cude4-swapped": ("vkitti2", "kitti", "cityscapes", "nyuv2"),
 }
+#: ``train.oracle_pose`` values: which part of the pose the ground truth replaces (diagnostic runs only).
+ORACLE_POSE = ("off", "pose", "rotation", "translation")
 DOMAINS = ("vkitti2", "kitti", "nyuv2", "cityscapes", "ddad", "playground")
 #: The pretraining domain (data_synth's playground, disjoint from every CUDE task): never a CUDE task itself.
 PRETRAIN_DOMAIN = "playground"
@@ -72,6 +74,9 @@ class TrainConfig:
     max_depth: float = 100.0
     padding: str = "zeros"
     automask: bool = True
+    # Diagnostic, never a recipe: warp with the ground-truth pose ("pose"), or only its rotation
+    # ("rotation") / translation ("translation") in place of the pose network's (data with poses, no replay).
+    oracle_pose: str = "off"
     amp: str = (
         "off"  # mixed precision of the networks: "off", "bf16" (CPU or GPU), "fp16" (GPU, loss scaling)
     )
@@ -330,6 +335,11 @@ def validate(cfg: RunConfig) -> None:
         ("train.min_depth", 0 < cfg.train.min_depth < cfg.train.max_depth, "0 < min_depth < max_depth"),
         ("train.padding", cfg.train.padding in ("zeros", "border"), "'zeros' or 'border'"),
         ("train.amp", cfg.train.amp in ("off", "bf16", "fp16"), "'off', 'bf16' or 'fp16'"),
+        (
+            "train.oracle_pose",
+            cfg.train.oracle_pose in ORACLE_POSE,
+            f"one of {', '.join(repr(o) for o in ORACLE_POSE)}",
+        ),
         ("method.buffer_size", cfg.method.buffer_size >= 0, "an integer >= 0"),
         ("method.alpha", 0 <= cfg.method.alpha <= 1, "a number in [0, 1]"),
         ("method.nu", 0 < cfg.method.nu <= 1, "a probability in (0, 1]"),
@@ -355,6 +365,11 @@ def validate(cfg: RunConfig) -> None:
         raise ConfigError("method.evaluate: 'context' needs method.context_model = true")
     if cfg.method.beta > 0 and not (cfg.method.replay and cfg.method.context_model):
         raise ConfigError("method.beta: STC (beta > 0) needs method.replay and method.context_model")
+    if cfg.train.oracle_pose != "off" and cfg.method.replay:
+        raise ConfigError(
+            "train.oracle_pose: needs the ground-truth pose of every row, and the replay buffer keeps none: "
+            "use a method without replay (nct, joint)"
+        )
     if cfg.method.replay and cfg.method.buffer_size < 1:
         raise ConfigError("method.buffer_size: replay needs a buffer of at least 1 sample")
 

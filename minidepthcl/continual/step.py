@@ -12,7 +12,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from minidepthcl.data.augment import color_jitter, flip_batch
+from minidepthcl.data.augment import color_jitter, flip_batch, flip_pose
+from minidepthcl.errors import DataError
 from minidepthcl.models import DepthPoseModel
 from minidepthcl.ops import objective
 
@@ -29,6 +30,7 @@ class LossSettings:
     automask: bool = True
     beta: float = 0.0
     stc_crop: bool = True
+    oracle_pose: str = "off"
 
 
 @dataclass
@@ -40,12 +42,15 @@ class StepInputs:
         loss_frames: ``(N, 3, 3, H, W)`` float, un-jittered: what the losses compare.
         K: ``(N, 3, 3)`` intrinsics (flipped with the frames).
         n_memory: the last ``n_memory`` rows are the memory batch X_M.
+        gt_T: ``(N, 2, 4, 4)`` ground-truth ``T_{s<-t}`` (flipped with the frames), or None: only read by
+            the ``oracle_pose`` diagnostic.
     """
 
     net_frames: torch.Tensor
     loss_frames: torch.Tensor
     K: torch.Tensor
     n_memory: int
+    gt_T: torch.Tensor | None = None
 
 
 def prepare_inputs(
@@ -56,7 +61,11 @@ def prepare_inputs(
     flip: bool,
     device: torch.device | str = "cpu",
 ) -> StepInputs:
-    """Concatenate X_B and X_M, move to ``device``, augment (flip all frames, jitter the network inputs)."""
+    """Concatenate X_B and X_M, move to ``device``, augment (flip all frames, jitter the network inputs).
+
+    The stream's ground-truth poses (``gt_T``) come along, flipped, when it has them and there is no memory
+    batch (the buffer keeps no poses); only the ``oracle_pose`` diagnostic reads them.
+    """
     parts = [stream] if memory is None else [stream, memory]
     frames, K = torch.cat([p["frames"] for p in parts]), torch.cat([p["K"] for p in parts])
     if torch.device(device).type == "cuda":  # pinned host memory: the copies below run asynchronously
@@ -67,10 +76,35 @@ def prepare_inputs(
     n = frames.shape[0]
     # Draw flips and jitter factors unconditionally so the random stream does not depend on the switches.
     flips = rng.random(n) < 0.5
+    gt_T = stream.get("gt_T") if memory is None else None
+    if gt_T is not None:
+        gt_T = gt_T.to(device).float()
     if flip:
         frames, K = flip_batch(frames, K, flips)
+        if gt_T is not None:
+            gt_T = flip_pose(gt_T, flips)
     net_frames = color_jitter(frames, rng) if jitter else frames
-    return StepInputs(net_frames, frames, K, 0 if memory is None else int(memory["frames"].shape[0]))
+    n_memory = 0 if memory is None else int(memory["frames"].shape[0])
+    return StepInputs(net_frames, frames, K, n_memory, gt_T)
+
+
+def oracle_transform(predicted: torch.Tensor, gt: torch.Tensor | None, mode: str) -> torch.Tensor:
+    """``T_{s<-t}`` with the ground truth in place of the prediction: all of it (``"pose"``), its rotation
+    or its translation block; ``"off"`` returns ``predicted``. A diagnostic (is the pose network what limits
+    depth?), never part of a recipe: training with ground truth is not self-supervised."""
+    if mode == "off":
+        return predicted
+    if gt is None:
+        raise DataError(
+            f"train.oracle_pose={mode!r}: the batch has no ground-truth poses (gt_T); it needs a data "
+            "source with poses and no memory batch"
+        )
+    if mode == "pose":
+        return gt
+    out = predicted.clone()
+    block = (slice(0, 3), slice(0, 3)) if mode == "rotation" else (slice(0, 3), slice(3, 4))
+    out[(..., *block)] = gt[(..., *block)]
+    return out
 
 
 def _predict(model: nn.Module, frames: torch.Tensor, K: torch.Tensor, autocast: torch.dtype | None):
@@ -112,6 +146,7 @@ def compute_losses(
     """
     frames, loss_frames = inputs.net_frames, inputs.loss_frames
     disps, T, K = _predict(working, frames, inputs.K, autocast)
+    T = oracle_transform(T, inputs.gt_T, settings.oracle_pose)
     out = objective.depth_loss(
         loss_frames[:, 1],
         loss_frames[:, [0, 2]],

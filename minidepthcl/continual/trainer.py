@@ -129,6 +129,7 @@ class Trainer:
             automask=t.automask,
             beta=m.beta,
             stc_crop=m.stc_crop,
+            oracle_pose=t.oracle_pose,
         )
         torch.manual_seed(cfg.seed)
         self.working = DepthPoseModel.from_config(cfg.model).to(self.device)

@@ -54,6 +54,20 @@ def flip_batch(frames: torch.Tensor, K: torch.Tensor, flip: np.ndarray) -> tuple
     return frames, torch.where(mask[:, None, None], K_flipped, K)
 
 
+def flip_pose(T: torch.Tensor, flip: np.ndarray) -> torch.Tensor:
+    """The relative poses ``T_{s<-t}`` ``(B, S, 4, 4)`` of the samples :func:`flip_batch` mirrors.
+
+    Mirroring the image mirrors the camera's x axis (``u' = W - 1 - u`` with the same ``fx``), so a pose
+    becomes ``F T F`` with ``F = diag(-1, 1, 1, 1)``: x translation and the yaw and roll angles change sign.
+    """
+    if not flip.any():
+        return T
+    mask = torch.from_numpy(flip.astype(bool)).to(T.device)
+    F = torch.tensor([-1.0, 1.0, 1.0, 1.0], dtype=T.dtype, device=T.device)
+    mirrored = T * F[:, None] * F[None, :]  # F T F for a diagonal F: entry (i, j) times F_i F_j
+    return torch.where(mask[:, None, None, None], mirrored, T)
+
+
 def color_jitter(
     frames: torch.Tensor, rng: np.random.Generator, ranges: JitterRanges = JitterRanges()
 ) -> torch.Tensor:

@@ -1,0 +1,125 @@
+"""The ``train.oracle_pose`` diagnostic: ground-truth poses in place of the pose network's, flipped with the
+frames, only where asked for, and refused where the rows have no poses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from minidepthcl.config import build_config
+from minidepthcl.continual.step import LossSettings, compute_losses, oracle_transform, prepare_inputs
+from minidepthcl.continual.trainer import Trainer
+from minidepthcl.data.augment import flip_batch, flip_pose
+from minidepthcl.errors import ConfigError, DataError
+from minidepthcl.models import DepthPoseModel
+from minidepthcl.ops import objective
+from minidepthcl.reference import camera
+
+TASKS = ['data.tasks=["vkitti2","nyuv2"]']
+
+
+def _pose(yaw: float, t: tuple[float, float, float]) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    T = np.eye(4)
+    T[:3, :3] = [[c, 0, s], [0, 1, 0], [-s, 0, c]]
+    T[:3, 3] = t
+    return T
+
+
+def test_flip_pose_negates_x_translation_and_yaw():
+    T = torch.from_numpy(np.stack([_pose(0.1, (0.3, -0.2, 1.0)), _pose(-0.05, (0.0, 0.0, 0.5))]))[None]
+    flipped = flip_pose(T, np.array([True]))
+    expected = torch.from_numpy(np.stack([_pose(-0.1, (-0.3, -0.2, 1.0)), _pose(0.05, (0.0, 0.0, 0.5))]))
+    torch.testing.assert_close(flipped[0], expected, rtol=0, atol=1e-15)
+    assert torch.equal(flip_pose(T, np.array([False])), T)
+
+
+def test_flipped_pose_and_intrinsics_project_the_mirrored_scene_onto_mirrored_pixels():
+    """Target pixel u seen at u_s in the source: in the flipped pair, W - 1 - u is seen at W - 1 - u_s."""
+    W = 20
+    K = torch.tensor([[[9.0, 0.0, 8.3], [0.0, 9.0, 3.0], [0.0, 0.0, 1.0]]], dtype=torch.float64)
+    T = torch.from_numpy(_pose(0.07, (0.2, 0.05, 0.4)))[None, None]
+    _, K_f = flip_batch(torch.zeros(1, 3, 3, 6, W), K, np.array([True]))
+    T_f = flip_pose(T, np.array([True]))
+    X = np.array([1.5, -0.1, 3.0]).reshape(1, 3, 1, 1)  # a point in the target camera
+    uv = camera.project(X, K.numpy(), T[:, 0].numpy())[0, :, 0, 0]
+    X_mirror = X * np.array([-1.0, 1, 1]).reshape(1, 3, 1, 1)
+    uv_f = camera.project(X_mirror, K_f.numpy(), T_f[:, 0].numpy())[0, :, 0, 0]
+    np.testing.assert_allclose(uv_f, [W - 1 - uv[0], uv[1]], atol=1e-12)
+    assert abs(uv[0] - (W - 1) / 2) > 1  # not a point that mirrors onto itself
+
+
+def test_oracle_transform_replaces_the_asked_block_only():
+    g = torch.Generator().manual_seed(0)
+    predicted, gt = torch.rand(3, 2, 4, 4, generator=g), torch.rand(3, 2, 4, 4, generator=g)
+    assert oracle_transform(predicted, gt, "off") is predicted
+    assert oracle_transform(predicted, None, "off") is predicted
+    assert torch.equal(oracle_transform(predicted, gt, "pose"), gt)
+    rot = oracle_transform(predicted, gt, "rotation")
+    assert torch.equal(rot[..., :3, :3], gt[..., :3, :3])
+    assert torch.equal(rot[..., :, 3], predicted[..., :, 3]) and torch.equal(
+        rot[..., 3, :], predicted[..., 3, :]
+    )
+    trans = oracle_transform(predicted, gt, "translation")
+    assert torch.equal(trans[..., :3, 3], gt[..., :3, 3])
+    assert torch.equal(trans[..., :3, :3], predicted[..., :3, :3])
+    assert torch.equal(trans[..., 3, :], predicted[..., 3, :])
+    with pytest.raises(DataError, match=r"train.oracle_pose='pose': the batch has no ground-truth poses"):
+        oracle_transform(predicted, None, "pose")
+
+
+def test_prepare_inputs_flips_the_poses_with_the_frames(fake_tasks):
+    batch = fake_tasks[0][0].batch(np.arange(4))
+    batch["gt_T"] = torch.from_numpy(np.stack([_pose(0.02 * i, (0.1 * i, 0.0, 1.0)) for i in range(8)]))
+    batch["gt_T"] = batch["gt_T"].reshape(4, 2, 4, 4).float()
+    rng = np.random.default_rng(3)
+    flips = np.random.default_rng(3).random(4) < 0.5  # prepare_inputs' first draw
+    assert flips.any() and not flips.all()
+    inputs = prepare_inputs(batch, None, rng, jitter=False, flip=True)
+    torch.testing.assert_close(inputs.gt_T, flip_pose(batch["gt_T"], flips))
+    unflipped = prepare_inputs(batch, None, np.random.default_rng(3), jitter=False, flip=False)
+    assert torch.equal(unflipped.gt_T, batch["gt_T"])
+    memory = {k: batch[k] for k in ("frames", "K", "task")}
+    assert prepare_inputs(batch, memory, rng, jitter=False, flip=True).gt_T is None  # the buffer has none
+
+
+def test_losses_warp_with_the_ground_truth_pose(fake_tasks):
+    torch.manual_seed(0)
+    model = DepthPoseModel.from_config(build_config("smoke", "nct", sets=TASKS).model)
+    batch = fake_tasks[0][0].batch(np.arange(3))
+    inputs = prepare_inputs(batch, None, np.random.default_rng(1), jitter=False, flip=True)
+    settings = LossSettings(oracle_pose="pose")
+    losses = compute_losses(model, None, inputs, settings, use_stc=False, rng=None)
+    disps, _ = model(inputs.net_frames[:, 1], inputs.net_frames[:, [0, 2]])
+    expected = objective.depth_loss(
+        inputs.loss_frames[:, 1], inputs.loss_frames[:, [0, 2]], disps, inputs.K, inputs.gt_T
+    )
+    torch.testing.assert_close(losses["total"], expected["loss"])
+    losses["total"].backward()
+    assert all(p.grad is None for p in model.pose.parameters())  # the pose network is out of the loss
+    assert any(p.grad is not None for p in model.depth.parameters())
+
+
+@pytest.mark.parametrize("mode, pose_trains", [("pose", False), ("rotation", True), ("off", True)])
+def test_trainer_leaves_the_pose_network_alone_only_under_the_full_oracle(
+    fake_tasks, tmp_path, mode, pose_trains
+):
+    cfg = build_config("smoke", "nct", sets=[*TASKS, f'train.oracle_pose="{mode}"'])
+    trainer = Trainer(cfg, *fake_tasks, tmp_path, quiet=True)
+    before = [p.detach().clone() for p in trainer.working.pose.parameters()]
+    trainer.run()
+    after = list(trainer.working.pose.parameters())
+    changed = any(not torch.equal(a, b) for a, b in zip(after, before))
+    assert changed == pose_trains
+    assert all(np.isfinite(loss["total"]) for loss in trainer.results["losses"])
+
+
+def test_oracle_pose_config_is_checked():
+    with pytest.raises(ConfigError, match=r"train.oracle_pose: expected one of 'off', 'pose'"):
+        build_config("smoke", "nct", sets=['train.oracle_pose="yes"'])
+    with pytest.raises(ConfigError, match="replay buffer keeps none"):
+        build_config("smoke", "er", sets=['train.oracle_pose="pose"'])
+    assert (
+        build_config("smoke", "joint", sets=['train.oracle_pose="rotation"']).train.oracle_pose == "rotation"
+    )
