@@ -34,7 +34,7 @@ import torch
 from minidepthcl.cli import ensure_data
 from minidepthcl.errors import ConfigError, MiniDepthCLError
 from minidepthcl.evaluation.evaluate import predict_test_set
-from minidepthcl.experiment import load_run, load_tasks
+from minidepthcl.experiment import load_run, load_tasks, select_model
 from minidepthcl.io import atomic_write_bytes, atomic_write_json
 from minidepthcl.reference.metrics import depth_errors, valid_mask
 
@@ -184,9 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         torch.set_num_threads(1)
         run = load_run(args.run)
-        model = run.working if args.model == "working" else run.context
-        if model is None:
-            raise ConfigError(f"--model: {args.run} has no {args.model} model")
+        model = select_model(run, args.model)
         root = Path(args.data_root) if args.data_root else ensure_data(run.config, quiet=True)
         _, tests = load_tasks(run.config, root)
         names = [t.name for t in tests]

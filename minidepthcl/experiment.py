@@ -22,7 +22,7 @@ from minidepthcl.continual.buffer import ReservoirBuffer
 from minidepthcl.continual.trainer import CHECKPOINT, Trainer
 from minidepthcl.data.synthetic import load_synthetic_task
 from minidepthcl.data.tasks import TaskSource
-from minidepthcl.errors import CheckpointError, DataError
+from minidepthcl.errors import CheckpointError, ConfigError, DataError
 from minidepthcl.io import atomic_write_bytes, atomic_write_json, load_checkpoint
 from minidepthcl.models import DepthPoseModel
 from minidepthcl.report import figures, tables
@@ -169,6 +169,16 @@ def load_run(out_dir: str | Path) -> Run:
             buffers.append(buf)
     results = read_results(out_dir) if (out_dir / RESULTS).exists() else None
     return Run(cfg, models[0], models[1], buffers, results, dict(state["progress"]))
+
+
+def select_model(run: Run, which: str) -> DepthPoseModel:
+    """The run's ``"working"`` or ``"context"`` model; a :class:`ConfigError` naming ``--model`` otherwise."""
+    if which not in ("working", "context"):
+        raise ConfigError(f"--model: expected 'working' or 'context', got {which!r}")
+    model = run.working if which == "working" else run.context
+    if model is None:
+        raise ConfigError(f"--model: this run has no {which} model")
+    return model
 
 
 def write_outputs(results: dict[str, Any], out_dir: str | Path) -> None:

@@ -1,0 +1,277 @@
+"""Does the self-supervised loss prefer the true depth, and how far from it did a trained run stop?
+
+For one synthetic task of a run directory (``minidepthcl train`` / ``reproduce`` output), on its training
+split by default (where the run was fit), this evaluates the run's photometric term: the per-pixel minimum
+reprojection error over (t-1, t+1) with automasking (Supplementary, eq. photometric_loss and the automask), at
+the input resolution, with the run's rho, padding and depth range, no smoothness. With the **ground-truth
+pose** it is evaluated under
+
+* **the GT depth**, and the GT depth with its log range scaled about each image's median by an exponent ``e``
+  (``median * (gt / median)^e``: 0 is a constant depth, < 1 a compressed map, 1 the truth);
+* **the run's prediction**, scaled per image to the GT median (the CUDE metric's scaling), and the straight
+  path from it to the truth in log depth (``pred^(1 - l) gt^l``): a loss falling monotonically along the
+  path means the truth is downhill of the prediction, not behind a barrier;
+* and by GT-depth quantile: the loss under the truth and under the prediction, and the prediction's mean
+  ``log(pred / gt)``.
+
+It also gives the loss the run actually reached: its own depth with its own pose (eval mode), the objective
+it was minimising. If that is well above the loss under the truth, the network did not find the minimum the
+loss has; if the truth were not the minimum, the loss itself would be at fault.
+
+    python benchmarks/loss_alignment.py runs/nyuv2 --task nyuv2
+
+Writes ``alignment.json`` and ``alignment.md`` into ``--out`` (default: the run directory).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from minidepthcl.cli import ensure_data
+from minidepthcl.data.synthetic import load_synthetic_task
+from minidepthcl.errors import ConfigError, MiniDepthCLError
+from minidepthcl.evaluation.evaluate import predict_depth
+from minidepthcl.experiment import load_run, select_model
+from minidepthcl.io import atomic_write_bytes, atomic_write_json
+from minidepthcl.models import DepthPoseModel
+from minidepthcl.ops import objective
+
+EXPONENTS = (0.0, 0.5, 0.7, 0.85, 1.0, 1.15, 1.3)
+PATH = (0.0, 0.25, 0.5, 0.75, 1.0)
+
+
+def photometric_maps(
+    frames: torch.Tensor,
+    K: torch.Tensor,
+    T: torch.Tensor,
+    depth: torch.Tensor,
+    rho: float = 0.85,
+    padding: str = "zeros",
+    automask: bool = True,
+    min_depth: float = 0.1,
+    max_depth: float = 100.0,
+    chunk: int = 32,
+) -> torch.Tensor:
+    """The photometric term's per-pixel loss ``(N, H, W)`` (float64) of warping with ``depth`` and ``T``.
+
+    Args:
+        frames: ``(N, 3, 3, H, W)`` float in [0, 1], (t-1, t, t+1).
+        K: ``(N, 3, 3)`` intrinsics; T: ``(N, 2, 4, 4)`` ``T_{s<-t}`` for (t-1, t+1).
+        depth: ``(N, 1, H, W)`` depth in metres, inside ``(min_depth, max_depth)`` (it is passed through the
+            networks' disparity parametrisation, as a prediction would be).
+    """
+    out = []
+    for s in range(0, len(frames), chunk):
+        f, d = frames[s : s + chunk].float(), depth[s : s + chunk].double()
+        disp = ((1.0 / d - 1.0 / max_depth) / (1.0 / min_depth - 1.0 / max_depth)).float()
+        r = objective.depth_loss(
+            f[:, 1],
+            f[:, [0, 2]],
+            [disp],
+            K[s : s + chunk].float(),
+            T[s : s + chunk].float(),
+            rho=rho,
+            smoothness_weight=0.0,
+            min_depth=min_depth,
+            max_depth=max_depth,
+            padding=padding,
+            automask=automask,
+        )
+        out.append(r["loss_maps"][0, :, 0].double())
+    return torch.cat(out)
+
+
+def _per_image_median(x: torch.Tensor) -> torch.Tensor:
+    return x.flatten(1).median(dim=1).values[:, None, None, None]
+
+
+def alignment(
+    frames: torch.Tensor,
+    K: torch.Tensor,
+    gt_T: torch.Tensor,
+    gt: torch.Tensor,
+    pred: torch.Tensor | None = None,
+    pred_T: torch.Tensor | None = None,
+    exponents: Sequence[float] = EXPONENTS,
+    path: Sequence[float] = PATH,
+    bins: int = 5,
+    **loss: Any,
+) -> dict[str, Any]:
+    """The report of the module docstring for one task's triplets.
+
+    Args:
+        frames, K: as for :func:`photometric_maps`; gt_T: ``(N, 2, 4, 4)`` ground-truth ``T_{s<-t}``.
+        gt: ``(N, 1, H, W)`` GT depth, > 0 everywhere (clamp it to the depth range first).
+        pred: ``(N, 1, H, W)`` the run's depth, or None (then only the GT rows).
+        pred_T: ``(N, 2, 4, 4)`` the run's own pose, or None.
+        exponents, path: the GT log-range exponents and the prediction-to-GT path steps.
+        bins: GT-depth quantile bins.
+        loss: ``rho``, ``padding``, ``automask``, ``min_depth``, ``max_depth`` of :func:`photometric_maps`.
+    """
+    if not isinstance(bins, int) or bins < 1:
+        raise ConfigError(f"bins: expected an integer >= 1, got {bins!r}")
+    gt = gt.double()
+    if not bool((gt > 0).all()):
+        raise ConfigError("gt: expected depth > 0 everywhere (clamp it to the depth range first)")
+    median = _per_image_median(gt)
+    gt_maps = photometric_maps(frames, K, gt_T, gt, **loss)
+    report: dict[str, Any] = {
+        "images": len(gt),
+        "gt_loss": float(gt_maps.mean()),
+        "gt_exponent": [
+            {
+                "exponent": float(e),
+                "loss": float(photometric_maps(frames, K, gt_T, median * (gt / median) ** e, **loss).mean()),
+            }
+            for e in exponents
+        ],
+    }
+    g = gt[:, 0]
+    edges = np.quantile(g.numpy(), np.linspace(0, 1, bins + 1))
+    which = np.clip(np.searchsorted(edges, g.numpy(), side="right") - 1, 0, bins - 1)
+    if pred is None:
+        return report
+    pred = pred.double()
+    scaled = pred * median / _per_image_median(pred)
+    report["pred_path"] = [
+        {
+            "step": float(step),
+            "loss": float(photometric_maps(frames, K, gt_T, scaled ** (1 - step) * gt**step, **loss).mean()),
+        }
+        for step in path
+    ]
+    pred_maps = photometric_maps(frames, K, gt_T, scaled, **loss)
+    report["pred_loss"] = float(pred_maps.mean())
+    if pred_T is not None:
+        report["own_pose_loss"] = float(photometric_maps(frames, K, pred_T, pred, **loss).mean())
+    log_ratio = (scaled[:, 0] / g).log()
+    report["by_depth"] = []
+    for k in range(bins):
+        inside = torch.from_numpy(which == k)
+        report["by_depth"].append(
+            {
+                "gt_from": float(edges[k]),
+                "gt_to": float(edges[k + 1]),
+                "pixels": float(inside.double().mean()),
+                "gt_loss": float(gt_maps[inside].mean()) if inside.any() else float("nan"),
+                "pred_loss": float(pred_maps[inside].mean()) if inside.any() else float("nan"),
+                "log_ratio": float(log_ratio[inside].mean()) if inside.any() else float("nan"),
+            }
+        )
+    return report
+
+
+def run_alignment(
+    model: DepthPoseModel,
+    task: Any,
+    loss: dict[str, Any],
+    depth_range: tuple[float, float] = (0.1, 100.0),
+    batch_size: int = 32,
+    **kw: Any,
+) -> dict[str, Any]:
+    """:func:`alignment` of ``model`` on every triplet of ``task`` (a synthetic task with depth and poses).
+
+    ``loss`` holds :func:`photometric_maps`' settings; ``depth_range`` is the model's ``disp_to_depth``
+    range. GT and prediction are clamped just inside ``loss``' depth range (the GT has 0 at invalid pixels).
+    """
+    b = task.batch(np.arange(len(task)))
+    if "depth" not in b or "gt_T" not in b:
+        raise ConfigError(f"task: {task.name} needs ground-truth depth and poses (synthetic data)")
+    frames = b["frames"].float().div_(255.0)
+    was_training = model.training
+    model.eval()
+    preds, poses = [], []
+    try:
+        with torch.no_grad():
+            for s in range(0, len(frames), batch_size):
+                f = frames[s : s + batch_size]
+                preds.append(predict_depth(model, f[:, 1], *depth_range))
+                poses.append(model.forward_pose(f[:, 1], f[:, [0, 2]]).T)
+    finally:
+        model.train(was_training)
+    gt = b["depth"].double().clamp(min=loss["min_depth"] * 1.0001, max=loss["max_depth"] * 0.9999)
+    pred = torch.cat(preds).clamp(min=loss["min_depth"] * 1.0001, max=loss["max_depth"] * 0.9999)
+    return alignment(frames, b["K"], b["gt_T"], gt, pred, torch.cat(poses), **kw, **loss)
+
+
+def to_markdown(report: dict[str, Any]) -> str:
+    r = report
+    lines = [
+        f"# Loss alignment: {r['run']} ({r['model']} model), {r['task']} {r['split']}, "
+        f"{r['images']} triplets",
+        "",
+        f"Photometric term with the GT pose: GT depth {r['gt_loss']:.4f}; the run's depth (median-scaled) "
+        f"{r['pred_loss']:.4f}. With its own pose the run reached {r['own_pose_loss']:.4f}.",
+        "",
+        "| GT log range x | " + " | ".join(f"{e['exponent']:g}" for e in r["gt_exponent"]) + " |",
+        "|---|" + "---|" * len(r["gt_exponent"]),
+        "| loss | " + " | ".join(f"{e['loss']:.4f}" for e in r["gt_exponent"]) + " |",
+        "",
+        "| prediction -> GT | " + " | ".join(f"{p['step']:g}" for p in r["pred_path"]) + " |",
+        "|---|" + "---|" * len(r["pred_path"]),
+        "| loss | " + " | ".join(f"{p['loss']:.4f}" for p in r["pred_path"]) + " |",
+        "",
+        "| GT depth (m) | pixels | loss, GT depth | loss, prediction | mean log(pred / gt) |",
+        "|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {d['gt_from']:.2f}-{d['gt_to']:.2f} | {d['pixels']:.2f} | {d['gt_loss']:.4f} | "
+        f"{d['pred_loss']:.4f} | {d['log_ratio']:+.3f} |"
+        for d in r["by_depth"]
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("run", help="run directory with checkpoint.pt")
+    p.add_argument("--task", help="the synthetic task (default: the run's last)")
+    p.add_argument("--split", choices=("train", "test"), default="train")
+    p.add_argument("--model", choices=("working", "context"), default="working")
+    p.add_argument("--data-root", help="dataset root (default: the run's, rendered into the cache if needed)")
+    p.add_argument("--bins", type=int, default=5, help="GT-depth quantile bins (default 5)")
+    p.add_argument("--out", help="output directory (default: the run directory)")
+    args = p.parse_args(argv)
+    try:
+        torch.set_num_threads(1)
+        run = load_run(args.run)
+        cfg = run.config
+        model = select_model(run, args.model)
+        if cfg.data.real:
+            raise ConfigError("run: a run on real data; the alignment needs the synthetic GT depth and pose")
+        tasks = list(cfg.data.tasks)
+        name = args.task or tasks[-1]
+        if name not in tasks:
+            raise ConfigError(f"--task: {name!r} is not a task of this run (its tasks: {tasks})")
+        root = Path(args.data_root) if args.data_root else ensure_data(cfg, quiet=True)
+        n = cfg.data.n_train_sequences if args.split == "train" else cfg.data.n_test_sequences
+        task = load_synthetic_task(
+            root, name, args.split, tasks.index(name), max_sequences=n, with_depth=True
+        )
+        t = cfg.train
+        loss = {"rho": t.rho, "padding": t.padding, "automask": t.automask}
+        loss |= {"min_depth": t.min_depth, "max_depth": t.max_depth}
+        report = {"run": str(args.run), "model": args.model, "task": name, "split": args.split}
+        depth_range = (cfg.model.min_depth, cfg.model.max_depth)
+        report |= run_alignment(model, task, loss, depth_range, bins=args.bins)
+    except MiniDepthCLError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    out = Path(args.out or args.run)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out / "alignment.json", report)
+    text = to_markdown(report)
+    atomic_write_bytes(out / "alignment.md", text.encode())
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

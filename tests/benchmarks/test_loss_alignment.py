@@ -1,0 +1,128 @@
+"""benchmarks/loss_alignment.py: the photometric term under true and other depths, by hand and end to end."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _module():
+    path = REPO / "benchmarks" / "loss_alignment.py"
+    spec = importlib.util.spec_from_file_location("loss_alignment", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+la = _module()
+
+
+def _plane_video(seed: int = 0, H: int = 8, W: int = 24, shift: int = 2):
+    """A textured fronto-parallel plane at 2 m, the camera moving 0.4 m sideways per frame (fx = 10): every
+    pixel moves exactly ``shift`` = 10 * 0.4 / 2 pixels, so the sources are the target shifted by whole
+    pixels and warping with the true depth and pose reproduces the target wherever a source sees it."""
+    rng = np.random.default_rng(seed)
+    wide = torch.from_numpy(rng.uniform(0.1, 0.9, (1, 3, H, W + 2 * shift))).float()
+    target = wide[..., shift : shift + W]
+    before = wide[..., :W]  # t-1: the point at target u is seen at u + shift ...
+    after = wide[..., 2 * shift :]  # ... and at u - shift in t+1
+    frames = torch.stack([before, target, after], 1)  # (1, 3, 3, H, W)
+    K = torch.tensor([[[10.0, 0.0, (W - 1) / 2], [0.0, 10.0, (H - 1) / 2], [0.0, 0.0, 1.0]]])
+    T = torch.eye(4).repeat(1, 2, 1, 1)
+    T[0, 0, 0, 3], T[0, 1, 0, 3] = 0.4, -0.4  # T_{s<-t}: X_s = X_t + t
+    gt = torch.full((1, 1, H, W), 2.0, dtype=torch.float64)
+    return frames, K, T, gt
+
+
+def test_true_depth_and_pose_reproduce_the_target():
+    frames, K, T, gt = _plane_video()
+    maps = la.photometric_maps(frames, K, T, gt)
+    assert maps.shape == (1, 8, 24) and maps.dtype == torch.float64
+    assert float(maps.max()) < 1e-5  # every pixel seen exactly by one of the two sources
+    wrong = la.photometric_maps(frames, K, T, gt * 1.6)
+    assert float(wrong.mean()) > 0.01
+
+
+def test_alignment_rows_by_hand():
+    frames, K, T, gt = _plane_video()
+    g = torch.Generator().manual_seed(1)
+    pred = gt * (1 + 0.5 * torch.rand(gt.shape, generator=g, dtype=torch.float64))
+    r = la.alignment(frames, K, T, gt, pred, T, bins=2)
+    assert r["images"] == 1 and r["gt_loss"] < 1e-5
+    # a constant plane: every exponent leaves the GT as it is
+    assert [e["exponent"] for e in r["gt_exponent"]] == list(la.EXPONENTS)
+    assert all(abs(e["loss"] - r["gt_loss"]) < 1e-12 for e in r["gt_exponent"])
+    # the path starts at the median-scaled prediction and ends at the truth
+    assert r["pred_path"][0]["loss"] == pytest.approx(r["pred_loss"], abs=1e-12)
+    assert r["pred_path"][-1]["loss"] == pytest.approx(r["gt_loss"], abs=1e-12)
+    assert r["pred_loss"] > 0.01
+    # the run's own depth and pose: here unscaled pred with the true pose
+    expected = float(la.photometric_maps(frames, K, T, pred).mean())
+    assert r["own_pose_loss"] == pytest.approx(expected, abs=1e-12)
+    # quantile rows pool the pixels: shares sum to 1, the share-weighted losses to the totals
+    shares = [d["pixels"] for d in r["by_depth"]]
+    assert sum(shares) == pytest.approx(1.0)
+    pooled = sum(d["pixels"] * d["pred_loss"] for d in r["by_depth"] if d["pixels"] > 0)
+    assert pooled == pytest.approx(r["pred_loss"], rel=1e-9)
+
+
+def test_alignment_of_a_compressed_map_on_two_planes():
+    """Left half at 2 m, right half at 4 m, each moving its exact disparity: compressing the depth range
+    (exponent < 1) or stretching it costs loss, the truth costs none."""
+    H, W = 8, 24
+    near, far = _plane_video(3, H, W, shift=2)[0], _plane_video(4, H, W, shift=1)[0]
+    frames = torch.cat([near[..., : W // 2], far[..., W // 2 :]], -1)
+    K, T = _plane_video()[1:3]
+    gt = torch.full((1, 1, H, W), 2.0, dtype=torch.float64)
+    gt[..., W // 2 :] = 4.0
+    r = la.alignment(frames, K, T, gt, exponents=(0.0, 0.5, 1.0, 1.5), bins=2)
+    losses = [e["loss"] for e in r["gt_exponent"]]
+    assert losses[2] == pytest.approx(r["gt_loss"], abs=1e-12)
+    assert losses[0] > losses[1] > losses[2] and losses[3] > losses[2]
+    assert "pred_path" not in r  # no prediction given: only the GT rows
+
+
+def test_alignment_rejects_bad_bins_and_non_positive_gt():
+    frames, K, T, gt = _plane_video()
+    with pytest.raises(ValueError, match="bins: expected an integer >= 1"):
+        la.alignment(frames, K, T, gt, bins=0)
+    gt[..., 0, 0] = 0.0
+    with pytest.raises(ValueError, match="gt: expected depth > 0 everywhere"):
+        la.alignment(frames, K, T, gt)
+
+
+def test_on_a_trained_run_end_to_end(tmp_path):
+    env = {**os.environ, "MINIDEPTHCL_DATA": str(tmp_path / "data"), "OMP_NUM_THREADS": "1"}
+    run_dir = tmp_path / "run"
+    train = [sys.executable, "-m", "minidepthcl", "train", "--preset", "smoke", "--method", "nct"]
+    train += ["--tasks", "vkitti2", "nyuv2", "--threads", "1", "--quiet", "--out", str(run_dir)]
+    subprocess.run(train, env=env, check=True, capture_output=True, text=True, timeout=600)
+    tool = [sys.executable, str(REPO / "benchmarks" / "loss_alignment.py"), str(run_dir)]
+    proc = subprocess.run([*tool, "--task", "vkitti2"], env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads((run_dir / "alignment.json").read_text())
+    assert report["task"] == "vkitti2" and report["split"] == "train" and (run_dir / "alignment.md").is_file()
+    assert report["images"] == 2 * 4  # smoke: 2 training sequences of 6 frames, 4 triplets each
+    assert all(np.isfinite(report[k]) for k in ("gt_loss", "pred_loss", "own_pose_loss"))
+    assert "# Loss alignment:" in proc.stdout
+    # bad input: one clean line naming the argument, no traceback, non-zero exit
+    bad = subprocess.run([*tool, "--task", "kitti"], env=env, capture_output=True, text=True, timeout=600)
+    assert bad.returncode == 2 and "--task: 'kitti' is not a task of this run" in bad.stderr
+    assert "Traceback" not in bad.stderr
+    bad = subprocess.run([*tool, "--model", "context"], env=env, capture_output=True, text=True, timeout=600)
+    assert bad.returncode == 2 and "--model: this run has no context model" in bad.stderr
+    missing = subprocess.run(
+        [*tool[:2], str(tmp_path / "nowhere")], env=env, capture_output=True, text=True, timeout=600
+    )
+    assert missing.returncode == 2 and "checkpoint: no file" in missing.stderr
+    assert "Traceback" not in missing.stderr
