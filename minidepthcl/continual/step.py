@@ -60,11 +60,13 @@ def prepare_inputs(
     jitter: bool,
     flip: bool,
     device: torch.device | str = "cpu",
+    with_poses: bool = False,
 ) -> StepInputs:
     """Concatenate X_B and X_M, move to ``device``, augment (flip all frames, jitter the network inputs).
 
-    The stream's ground-truth poses (``gt_T``) come along, flipped, when it has them and there is no memory
-    batch (the buffer keeps no poses); only the ``oracle_pose`` diagnostic reads them.
+    With ``with_poses`` (the ``oracle_pose`` diagnostic) the stream's ground-truth poses (``gt_T``) come
+    along, flipped with the frames, where the stream has them and there is no memory batch (the buffer keeps
+    no poses); otherwise ``gt_T`` is None.
     """
     parts = [stream] if memory is None else [stream, memory]
     frames, K = torch.cat([p["frames"] for p in parts]), torch.cat([p["K"] for p in parts])
@@ -76,7 +78,7 @@ def prepare_inputs(
     n = frames.shape[0]
     # Draw flips and jitter factors unconditionally so the random stream does not depend on the switches.
     flips = rng.random(n) < 0.5
-    gt_T = stream.get("gt_T") if memory is None else None
+    gt_T = stream.get("gt_T") if with_poses and memory is None else None
     if gt_T is not None:
         gt_T = gt_T.to(device).float()
     if flip:

@@ -272,7 +272,13 @@ class Trainer:
         if self.buffer is not None:
             memory = self.buffer.sample(cfg.train.memory_batch_size, self._rng(MEMORY_DRAW, n))
         inputs = prepare_inputs(
-            batch, memory, self._rng(AUGMENT, n), cfg.data.jitter, cfg.data.flip, self.device
+            batch,
+            memory,
+            self._rng(AUGMENT, n),
+            cfg.data.jitter,
+            cfg.data.flip,
+            self.device,
+            with_poses=cfg.train.oracle_pose != "off",
         )
         self.working.train()
         for group in self.optimizer.param_groups:

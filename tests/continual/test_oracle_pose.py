@@ -76,19 +76,21 @@ def test_prepare_inputs_flips_the_poses_with_the_frames(fake_tasks):
     rng = np.random.default_rng(3)
     flips = np.random.default_rng(3).random(4) < 0.5  # prepare_inputs' first draw
     assert flips.any() and not flips.all()
-    inputs = prepare_inputs(batch, None, rng, jitter=False, flip=True)
+    inputs = prepare_inputs(batch, None, rng, jitter=False, flip=True, with_poses=True)
     torch.testing.assert_close(inputs.gt_T, flip_pose(batch["gt_T"], flips))
-    unflipped = prepare_inputs(batch, None, np.random.default_rng(3), jitter=False, flip=False)
+    unflipped = prepare_inputs(batch, None, np.random.default_rng(3), False, False, with_poses=True)
     assert torch.equal(unflipped.gt_T, batch["gt_T"])
+    assert prepare_inputs(batch, None, rng, jitter=False, flip=True).gt_T is None  # only when asked for
     memory = {k: batch[k] for k in ("frames", "K", "task")}
-    assert prepare_inputs(batch, memory, rng, jitter=False, flip=True).gt_T is None  # the buffer has none
+    with_memory = prepare_inputs(batch, memory, rng, jitter=False, flip=True, with_poses=True)
+    assert with_memory.gt_T is None  # the buffer keeps no poses
 
 
 def test_losses_warp_with_the_ground_truth_pose(fake_tasks):
     torch.manual_seed(0)
     model = DepthPoseModel.from_config(build_config("smoke", "nct", sets=TASKS).model)
     batch = fake_tasks[0][0].batch(np.arange(3))
-    inputs = prepare_inputs(batch, None, np.random.default_rng(1), jitter=False, flip=True)
+    inputs = prepare_inputs(batch, None, np.random.default_rng(1), jitter=False, flip=True, with_poses=True)
     settings = LossSettings(oracle_pose="pose")
     losses = compute_losses(model, None, inputs, settings, use_stc=False, rng=None)
     disps, _ = model(inputs.net_frames[:, 1], inputs.net_frames[:, [0, 2]])
