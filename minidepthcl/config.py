@@ -74,9 +74,11 @@ class TrainConfig:
     max_depth: float = 100.0
     padding: str = "zeros"
     automask: bool = True
-    # Diagnostic, never a recipe: warp with the ground-truth pose ("pose"), or only its rotation
-    # ("rotation") / translation ("translation") in place of the pose network's (data with poses, no replay).
+    # Diagnostics, never a recipe (continual/oracle.py; data with ground truth, no replay): warp with the
+    # ground-truth pose ("pose"), or only its rotation / translation, in place of the pose network's; or
+    # train the depth network on the ground-truth depth (scale-invariant log loss) instead of self-supervised.
     oracle_pose: str = "off"
+    oracle_depth: bool = False
     amp: str = (
         "off"  # mixed precision of the networks: "off", "bf16" (CPU or GPU), "fp16" (GPU, loss scaling)
     )
@@ -365,11 +367,17 @@ def validate(cfg: RunConfig) -> None:
         raise ConfigError("method.evaluate: 'context' needs method.context_model = true")
     if cfg.method.beta > 0 and not (cfg.method.replay and cfg.method.context_model):
         raise ConfigError("method.beta: STC (beta > 0) needs method.replay and method.context_model")
-    if cfg.train.oracle_pose != "off" and cfg.method.replay:
-        raise ConfigError(
-            "train.oracle_pose: needs the ground-truth pose of every row, and the replay buffer keeps none: "
-            "use a method without replay (nct, joint)"
-        )
+    for key, on in (
+        ("oracle_pose", cfg.train.oracle_pose != "off"),
+        ("oracle_depth", cfg.train.oracle_depth),
+    ):
+        if on and cfg.method.replay:
+            raise ConfigError(
+                f"train.{key}: needs the ground truth of every row, and the replay buffer keeps none: use a "
+                "method without replay (nct, joint)"
+            )
+    if cfg.train.oracle_depth and cfg.train.oracle_pose != "off":
+        raise ConfigError("train.oracle_pose: train.oracle_depth trains no pose; leave oracle_pose 'off'")
     if cfg.method.replay and cfg.method.buffer_size < 1:
         raise ConfigError("method.buffer_size: replay needs a buffer of at least 1 sample")
 

@@ -48,7 +48,12 @@ def load_tasks(cfg: RunConfig, root: str | Path | None) -> tuple[list[TaskSource
             continue
         if root is None:
             raise DataError("data: no dataset root (render the synthetic tasks or pass --data-root)")
-        train.append(load_synthetic_task(root, name, "train", i, max_sequences=cfg.data.n_train_sequences))
+        n_train = cfg.data.n_train_sequences
+        # The training split's GT depth is read only by the oracle_depth diagnostic.
+        with_depth = True if cfg.train.oracle_depth else None
+        train.append(
+            load_synthetic_task(root, name, "train", i, max_sequences=n_train, with_depth=with_depth)
+        )
         test.append(load_synthetic_task(root, name, "test", i, max_sequences=cfg.data.n_test_sequences))
     H, W = train[0].image_size
     if (H, W) != (cfg.model.image_height, cfg.model.image_width):

@@ -12,8 +12,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from minidepthcl.continual.oracle import oracle_transform, scale_invariant_log_loss
 from minidepthcl.data.augment import color_jitter, flip_batch, flip_pose
-from minidepthcl.errors import DataError
 from minidepthcl.models import DepthPoseModel
 from minidepthcl.ops import objective
 
@@ -31,6 +31,7 @@ class LossSettings:
     beta: float = 0.0
     stc_crop: bool = True
     oracle_pose: str = "off"
+    oracle_depth: bool = False
 
 
 @dataclass
@@ -44,6 +45,8 @@ class StepInputs:
         n_memory: the last ``n_memory`` rows are the memory batch X_M.
         gt_T: ``(N, 2, 4, 4)`` ground-truth ``T_{s<-t}`` (flipped with the frames), or None: only read by
             the ``oracle_pose`` diagnostic.
+        gt_depth: ``(N, 1, H, W)`` ground-truth depth of the targets (flipped), or None: only read by the
+            ``oracle_depth`` diagnostic.
     """
 
     net_frames: torch.Tensor
@@ -51,6 +54,7 @@ class StepInputs:
     K: torch.Tensor
     n_memory: int
     gt_T: torch.Tensor | None = None
+    gt_depth: torch.Tensor | None = None
 
 
 def prepare_inputs(
@@ -61,12 +65,13 @@ def prepare_inputs(
     flip: bool,
     device: torch.device | str = "cpu",
     with_poses: bool = False,
+    with_depth: bool = False,
 ) -> StepInputs:
     """Concatenate X_B and X_M, move to ``device``, augment (flip all frames, jitter the network inputs).
 
-    With ``with_poses`` (the ``oracle_pose`` diagnostic) the stream's ground-truth poses (``gt_T``) come
-    along, flipped with the frames, where the stream has them and there is no memory batch (the buffer keeps
-    no poses); otherwise ``gt_T`` is None.
+    With ``with_poses`` / ``with_depth`` (the ``oracle_pose`` / ``oracle_depth`` diagnostics) the stream's
+    ground-truth poses (``gt_T``) / target depth (``depth``) come along, flipped with the frames, where the
+    stream has them and there is no memory batch (the buffer keeps neither); otherwise they are None.
     """
     parts = [stream] if memory is None else [stream, memory]
     frames, K = torch.cat([p["frames"] for p in parts]), torch.cat([p["K"] for p in parts])
@@ -79,34 +84,18 @@ def prepare_inputs(
     # Draw flips and jitter factors unconditionally so the random stream does not depend on the switches.
     flips = rng.random(n) < 0.5
     gt_T = stream.get("gt_T") if with_poses and memory is None else None
-    if gt_T is not None:
-        gt_T = gt_T.to(device).float()
+    gt_depth = stream.get("depth") if with_depth and memory is None else None
+    gt_T = None if gt_T is None else gt_T.to(device).float()
+    gt_depth = None if gt_depth is None else gt_depth.to(device).float()
     if flip:
         frames, K = flip_batch(frames, K, flips)
-        if gt_T is not None:
-            gt_T = flip_pose(gt_T, flips)
+        gt_T = None if gt_T is None else flip_pose(gt_T, flips)
+        if gt_depth is not None:
+            mask = torch.from_numpy(flips).to(gt_depth.device)[:, None, None, None]
+            gt_depth = torch.where(mask, gt_depth.flip(-1), gt_depth)
     net_frames = color_jitter(frames, rng) if jitter else frames
     n_memory = 0 if memory is None else int(memory["frames"].shape[0])
-    return StepInputs(net_frames, frames, K, n_memory, gt_T)
-
-
-def oracle_transform(predicted: torch.Tensor, gt: torch.Tensor | None, mode: str) -> torch.Tensor:
-    """``T_{s<-t}`` with the ground truth in place of the prediction: all of it (``"pose"``), its rotation
-    or its translation block; ``"off"`` returns ``predicted``. A diagnostic (is the pose network what limits
-    depth?), never part of a recipe: training with ground truth is not self-supervised."""
-    if mode == "off":
-        return predicted
-    if gt is None:
-        raise DataError(
-            f"train.oracle_pose={mode!r}: the batch has no ground-truth poses (gt_T); it needs a data "
-            "source with poses and no memory batch"
-        )
-    if mode == "pose":
-        return gt
-    out = predicted.clone()
-    block = (slice(0, 3), slice(0, 3)) if mode == "rotation" else (slice(0, 3), slice(3, 4))
-    out[(..., *block)] = gt[(..., *block)]
-    return out
+    return StepInputs(net_frames, frames, K, n_memory, gt_T, gt_depth)
 
 
 def _predict(model: nn.Module, frames: torch.Tensor, K: torch.Tensor, autocast: torch.dtype | None):
@@ -148,6 +137,14 @@ def compute_losses(
     """
     frames, loss_frames = inputs.net_frames, inputs.loss_frames
     disps, T, K = _predict(working, frames, inputs.K, autocast)
+    if (
+        settings.oracle_depth
+    ):  # diagnostic: the GT depth supervises the depth network, nothing else is trained
+        H, W = loss_frames.shape[-2:]
+        _, depths = objective.upsampled_depths(disps, H, W, settings.min_depth, settings.max_depth)
+        task = scale_invariant_log_loss(depths, inputs.gt_depth, settings.max_depth)
+        zero = torch.zeros((), device=task.device, dtype=task.dtype)
+        return {"total": task, "depth": task.detach(), "stc": zero, "photometric": zero, "smoothness": zero}
     T = oracle_transform(T, inputs.gt_T, settings.oracle_pose)
     out = objective.depth_loss(
         loss_frames[:, 1],

@@ -130,6 +130,7 @@ class Trainer:
             beta=m.beta,
             stc_crop=m.stc_crop,
             oracle_pose=t.oracle_pose,
+            oracle_depth=t.oracle_depth,
         )
         torch.manual_seed(cfg.seed)
         self.working = DepthPoseModel.from_config(cfg.model).to(self.device)
@@ -279,6 +280,7 @@ class Trainer:
             cfg.data.flip,
             self.device,
             with_poses=cfg.train.oracle_pose != "off",
+            with_depth=cfg.train.oracle_depth,
         )
         self.working.train()
         for group in self.optimizer.param_groups:

@@ -1,5 +1,6 @@
-"""The ``train.oracle_pose`` diagnostic: ground-truth poses in place of the pose network's, flipped with the
-frames, only where asked for, and refused where the rows have no poses."""
+"""The ground-truth diagnostics ``train.oracle_pose`` (GT poses in place of the pose network's, flipped with
+the frames) and ``train.oracle_depth`` (the depth network trained on the GT depth): only where asked for,
+refused where the rows have no ground truth."""
 
 from __future__ import annotations
 
@@ -7,11 +8,14 @@ import numpy as np
 import pytest
 import torch
 
+from minidepthcl.cli import ensure_data
 from minidepthcl.config import build_config
-from minidepthcl.continual.step import LossSettings, compute_losses, oracle_transform, prepare_inputs
+from minidepthcl.continual.oracle import oracle_transform, scale_invariant_log_loss
+from minidepthcl.continual.step import LossSettings, compute_losses, prepare_inputs
 from minidepthcl.continual.trainer import Trainer
 from minidepthcl.data.augment import flip_batch, flip_pose
 from minidepthcl.errors import ConfigError, DataError
+from minidepthcl.experiment import load_tasks
 from minidepthcl.models import DepthPoseModel
 from minidepthcl.ops import objective
 from minidepthcl.reference import camera
@@ -120,8 +124,90 @@ def test_trainer_leaves_the_pose_network_alone_only_under_the_full_oracle(
 def test_oracle_pose_config_is_checked():
     with pytest.raises(ConfigError, match=r"train.oracle_pose: expected one of 'off', 'pose'"):
         build_config("smoke", "nct", sets=['train.oracle_pose="yes"'])
-    with pytest.raises(ConfigError, match="replay buffer keeps none"):
+    with pytest.raises(ConfigError, match="the replay buffer keeps none"):
         build_config("smoke", "er", sets=['train.oracle_pose="pose"'])
     assert (
         build_config("smoke", "joint", sets=['train.oracle_pose="rotation"']).train.oracle_pose == "rotation"
     )
+
+
+# ------------------------------------------------------------------------------------------- oracle_depth
+def test_scale_invariant_log_loss_by_hand():
+    g = torch.Generator().manual_seed(0)
+    gt = 1 + 5 * torch.rand(2, 1, 4, 6, generator=g)
+    depths = torch.stack([gt, gt])  # two scales
+    assert float(scale_invariant_log_loss(depths, gt, 10.0)) < 1e-5
+    # one global factor: d = log 2 everywhere, so sqrt(log^2 2 - lam log^2 2) = sqrt(1 - lam) log 2
+    for lam in (0.0, 0.85, 1.0):
+        loss = scale_invariant_log_loss(2 * depths, gt, 10.0, lam=lam)
+        # (float32: the two means cancel to ~1e-8 at lam = 1)
+        assert float(loss) == pytest.approx(np.sqrt(1 - lam) * np.log(2), rel=1e-5, abs=1e-3)
+    # a factor per image is as invisible (per-image statistics) ...
+    per_image = depths * torch.tensor([2.0, 3.0])[None, :, None, None, None]
+    assert float(scale_invariant_log_loss(per_image, gt, 10.0, lam=1.0)) < 1e-3
+    # ... and invalid pixels (0, or at / beyond max_depth) do not count, whatever is predicted there
+    gt_holes = gt.clone()
+    gt_holes[0, 0, 0, :3], gt_holes[1, 0, 2, 2] = 0.0, 10.0
+    wild = depths.clone()
+    wild[:, 0, 0, 0, :3], wild[:, 1, 0, 2, 2] = 50.0, 0.2
+    assert float(scale_invariant_log_loss(wild, gt_holes, 10.0)) < 1e-5
+    assert float(scale_invariant_log_loss(wild, gt, 10.0)) > 0.1
+
+
+def test_scale_invariant_log_loss_refuses_missing_ground_truth():
+    depths = torch.ones(1, 1, 1, 2, 2)
+    with pytest.raises(DataError, match=r"train\.oracle_depth: the batch has no ground-truth depth"):
+        scale_invariant_log_loss(depths, None, 10.0)
+    with pytest.raises(DataError, match="no valid ground-truth pixel"):
+        scale_invariant_log_loss(depths, torch.zeros(1, 1, 2, 2), 10.0)
+
+
+def test_prepare_inputs_flips_the_depth_with_the_frames(fake_tasks):
+    batch = fake_tasks[1][0].batch(np.arange(1))  # a test split: it has depth
+    batch = {k: v.expand(4, *v.shape[1:]).clone() for k, v in batch.items()}
+    flips = np.random.default_rng(5).random(4) < 0.5
+    assert flips.any() and not flips.all()
+    inputs = prepare_inputs(batch, None, np.random.default_rng(5), False, True, with_depth=True)
+    for i in range(4):
+        expected = batch["depth"][i].flip(-1) if flips[i] else batch["depth"][i]
+        assert torch.equal(inputs.gt_depth[i], expected)
+        assert torch.equal(
+            inputs.loss_frames[i, 1],
+            batch["frames"][i, 1].flip(-1).float() / 255 if flips[i] else batch["frames"][i, 1].float() / 255,
+        )
+    assert prepare_inputs(batch, None, np.random.default_rng(5), False, True).gt_depth is None
+
+
+def test_trainer_under_oracle_depth_trains_the_depth_network_only(fake_tasks, tmp_path):
+    _, test = fake_tasks
+    train = [t for t in test]  # the fake test splits carry depth
+    cfg = build_config("smoke", "nct", sets=[*TASKS, "train.oracle_depth=true"])
+    trainer = Trainer(cfg, train, test, tmp_path, quiet=True)
+    pose_before = [p.detach().clone() for p in trainer.working.pose.parameters()]
+    depth_before = [p.detach().clone() for p in trainer.working.depth.parameters()]
+    trainer.run()
+    assert all(torch.equal(a, b) for a, b in zip(trainer.working.pose.parameters(), pose_before))
+    assert any(not torch.equal(a, b) for a, b in zip(trainer.working.depth.parameters(), depth_before))
+    losses = trainer.results["losses"]
+    assert all(np.isfinite(loss["total"]) and loss["photometric"] == 0 for loss in losses)
+    # training splits without depth: a clear error at the first step
+    no_depth = Trainer(cfg, fake_tasks[0], test, tmp_path / "b", quiet=True)
+    with pytest.raises(DataError, match=r"train\.oracle_depth"):
+        no_depth.run()
+
+
+def test_load_tasks_reads_the_training_depth_only_for_oracle_depth(tmp_path, monkeypatch):
+    monkeypatch.setenv("MINIDEPTHCL_DATA", str(tmp_path))
+    cfg = build_config("smoke", "nct", sets=['data.tasks=["nyuv2"]'])
+    root = ensure_data(cfg, quiet=True)
+    assert load_tasks(cfg, root)[0][0].depth is None
+    cfg = build_config("smoke", "nct", sets=['data.tasks=["nyuv2"]', "train.oracle_depth=true"])
+    train = load_tasks(cfg, root)[0][0]
+    assert train.depth is not None and train.batch(np.arange(2))["depth"].shape == (2, 1, 48, 160)
+
+
+def test_oracle_depth_config_is_checked():
+    with pytest.raises(ConfigError, match=r"train\.oracle_depth: needs the ground truth of every row"):
+        build_config("smoke", "monodepthcl", sets=["train.oracle_depth=true"])
+    with pytest.raises(ConfigError, match="trains no pose"):
+        build_config("smoke", "nct", sets=["train.oracle_depth=true", 'train.oracle_pose="pose"'])
