@@ -35,7 +35,7 @@ from minidepthcl.cli import ensure_data
 from minidepthcl.errors import ConfigError, MiniDepthCLError
 from minidepthcl.evaluation.evaluate import predict_test_set
 from minidepthcl.experiment import load_run, load_tasks, select_model
-from minidepthcl.io import atomic_write_bytes, atomic_write_json
+from minidepthcl.io import write_json_and_markdown
 from minidepthcl.reference.metrics import depth_errors, valid_mask
 
 ROWS = ("top", "middle", "bottom")
@@ -208,11 +208,8 @@ def main(argv: list[str] | None = None) -> int:
     except MiniDepthCLError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    out = Path(args.out or args.run)
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(out / "breakdown.json", report)
     text = to_markdown(report)
-    atomic_write_bytes(out / "breakdown.md", text.encode())
+    write_json_and_markdown(args.out or args.run, "breakdown", report, text)
     print(text)
     return 0
 

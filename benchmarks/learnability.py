@@ -41,7 +41,7 @@ from minidepthcl.continual.trainer import Trainer
 from minidepthcl.data.synthetic import load_synthetic_task
 from minidepthcl.data.tasks import TaskData
 from minidepthcl.evaluation.evaluate import predict_depth
-from minidepthcl.io import atomic_write_bytes, atomic_write_json
+from minidepthcl.io import atomic_write_bytes, write_json_and_markdown
 from minidepthcl.ops import photometric, warp
 from minidepthcl.reference import metrics as ref_metrics
 
@@ -342,9 +342,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def write_report(report: dict[str, Any], out: Path) -> int:
     """``learnability.json``, ``learnability.md`` and ``learnability.png`` into ``out``; prints the table."""
-    atomic_write_json(out / "learnability.json", report)
     md = table(report)
-    atomic_write_bytes(out / "learnability.md", md.encode())
+    write_json_and_markdown(out, "learnability", report, md)
     plot(report, out / "learnability.png")
     print(md)
     return 0

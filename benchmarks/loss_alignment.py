@@ -39,7 +39,7 @@ from minidepthcl.data.synthetic import load_synthetic_task
 from minidepthcl.errors import ConfigError, MiniDepthCLError
 from minidepthcl.evaluation.evaluate import predict_depth
 from minidepthcl.experiment import load_run, select_model
-from minidepthcl.io import atomic_write_bytes, atomic_write_json
+from minidepthcl.io import write_json_and_markdown
 from minidepthcl.models import DepthPoseModel
 from minidepthcl.ops import objective
 
@@ -264,11 +264,8 @@ def main(argv: list[str] | None = None) -> int:
     except MiniDepthCLError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    out = Path(args.out or args.run)
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(out / "alignment.json", report)
     text = to_markdown(report)
-    atomic_write_bytes(out / "alignment.md", text.encode())
+    write_json_and_markdown(args.out or args.run, "alignment", report, text)
     print(text)
     return 0
 

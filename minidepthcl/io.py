@@ -59,6 +59,13 @@ def atomic_write_json(path: str | Path, obj: Any) -> None:
     atomic_write_bytes(path, (json.dumps(_json_safe(obj), indent=2, allow_nan=False) + "\n").encode())
 
 
+def write_json_and_markdown(out_dir: str | Path, stem: str, report: Any, markdown: str) -> None:
+    """A tool's report as ``<stem>.json`` and ``<stem>.md`` in ``out_dir`` (made if missing), atomically."""
+    out_dir = Path(out_dir)
+    atomic_write_json(out_dir / f"{stem}.json", report)
+    atomic_write_bytes(out_dir / f"{stem}.md", markdown.encode())
+
+
 def atomic_torch_save(obj: Any, path: str | Path) -> None:
     """``torch.save`` to memory, then :func:`atomic_write_bytes`."""
     buffer = io.BytesIO()

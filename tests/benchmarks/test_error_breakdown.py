@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -99,12 +98,8 @@ def test_breakdown_rejects_bad_bins_and_gt_without_valid_pixels():
         eb.breakdown(np.zeros((1, 1, 2, 2)), gt, None, 0.1, 10.0)
 
 
-def test_on_a_trained_run_end_to_end(tmp_path):
-    env = {**os.environ, "MINIDEPTHCL_DATA": str(tmp_path / "data"), "OMP_NUM_THREADS": "1"}
-    run_dir = tmp_path / "run"
-    train = [sys.executable, "-m", "minidepthcl", "train", "--preset", "smoke", "--method", "nct"]
-    train += ["--tasks", "vkitti2", "nyuv2", "--threads", "1", "--quiet", "--out", str(run_dir)]
-    subprocess.run(train, env=env, check=True, capture_output=True, text=True, timeout=600)
+def test_on_a_trained_run_end_to_end(smoke_run, tmp_path):
+    run_dir, env = smoke_run
     tool = [sys.executable, str(REPO / "benchmarks" / "error_breakdown.py"), str(run_dir)]
     proc = subprocess.run([*tool, "--tasks", "nyuv2"], env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
