@@ -1,7 +1,28 @@
-"""Test-session settings shared by every test directory."""
+"""Test-session settings shared by every test directory, and the trained smoke run the end-to-end tests of
+the benchmark tools share (trained once per session, only when a test asks for it)."""
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
 import torch
 
 # One thread: the tests use tiny tensors, and OpenMP's 2-thread barriers slow small convolutions down by an
 # order of magnitude whenever the other core is busy.
 torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="session")
+def smoke_run(tmp_path_factory) -> tuple[Path, dict[str, str]]:
+    """``(run_dir, env)``: an NCT smoke run on vkitti2 then nyuv2, and the environment that finds its data.
+
+    Tools writing into ``run_dir`` use files of their own (``breakdown.*``, ``alignment.*``)."""
+    root = tmp_path_factory.mktemp("smoke-run")
+    env = {**os.environ, "MINIDEPTHCL_DATA": str(root / "data"), "OMP_NUM_THREADS": "1"}
+    run_dir = root / "run"
+    train = [sys.executable, "-m", "minidepthcl", "train", "--preset", "smoke", "--method", "nct"]
+    train += ["--tasks", "vkitti2", "nyuv2", "--threads", "1", "--quiet", "--out", str(run_dir)]
+    subprocess.run(train, env=env, check=True, capture_output=True, text=True, timeout=600)
+    return run_dir, env
