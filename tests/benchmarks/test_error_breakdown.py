@@ -98,7 +98,7 @@ def test_breakdown_rejects_bad_bins_and_gt_without_valid_pixels():
         eb.breakdown(np.zeros((1, 1, 2, 2)), gt, None, 0.1, 10.0)
 
 
-def test_on_a_trained_run_end_to_end(smoke_run, tmp_path):
+def test_on_a_trained_run_end_to_end(smoke_run, tmp_path, monkeypatch, capsys):
     run_dir, env = smoke_run
     tool = [sys.executable, str(REPO / "benchmarks" / "error_breakdown.py"), str(run_dir)]
     proc = subprocess.run([*tool, "--tasks", "nyuv2"], env=env, capture_output=True, text=True, timeout=600)
@@ -110,14 +110,14 @@ def test_on_a_trained_run_end_to_end(smoke_run, tmp_path):
     A = results["models"]["working"]["matrices"]["abs_rel"]
     assert report["tasks"]["nyuv2"]["abs_rel"] == pytest.approx(A[1][1], abs=1e-6)
     assert "## nyuv2: abs_rel" in proc.stdout
-    # bad input: one clean line naming the argument, no traceback, non-zero exit
-    bad = subprocess.run([*tool, "--tasks", "kitti"], env=env, capture_output=True, text=True, timeout=600)
-    assert bad.returncode == 2 and "--tasks: 'kitti' is not a task of this run" in bad.stderr
-    assert "Traceback" not in bad.stderr
-    bad = subprocess.run([*tool, "--model", "context"], env=env, capture_output=True, text=True, timeout=600)
-    assert bad.returncode == 2 and "--model:" in bad.stderr and "Traceback" not in bad.stderr
-    missing = subprocess.run(
-        [*tool[:2], str(tmp_path / "nowhere")], env=env, capture_output=True, text=True, timeout=600
-    )
-    assert missing.returncode == 2 and "checkpoint: no file" in missing.stderr
-    assert "Traceback" not in missing.stderr
+    # bad input: one clean line naming the argument and exit 2 (in-process: no interpreter start per case)
+    monkeypatch.setenv("MINIDEPTHCL_DATA", env["MINIDEPTHCL_DATA"])
+    cases = [
+        ([str(run_dir), "--tasks", "kitti"], "--tasks: 'kitti' is not a task of this run"),
+        ([str(run_dir), "--model", "context"], "--model: this run has no context model"),
+        ([str(tmp_path / "nowhere")], "checkpoint: no file"),
+    ]
+    for argv, message in cases:
+        assert eb.main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and message in err and err.count("\n") == 1

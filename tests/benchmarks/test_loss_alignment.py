@@ -100,7 +100,7 @@ def test_alignment_rejects_bad_bins_and_non_positive_gt():
         la.alignment(frames, K, T, gt)
 
 
-def test_on_a_trained_run_end_to_end(smoke_run, tmp_path):
+def test_on_a_trained_run_end_to_end(smoke_run, tmp_path, monkeypatch, capsys):
     run_dir, env = smoke_run
     tool = [sys.executable, str(REPO / "benchmarks" / "loss_alignment.py"), str(run_dir)]
     proc = subprocess.run([*tool, "--task", "vkitti2"], env=env, capture_output=True, text=True, timeout=600)
@@ -110,14 +110,14 @@ def test_on_a_trained_run_end_to_end(smoke_run, tmp_path):
     assert report["images"] == 2 * 4  # smoke: 2 training sequences of 6 frames, 4 triplets each
     assert all(np.isfinite(report[k]) for k in ("gt_loss", "pred_loss", "own_pose_loss"))
     assert "# Loss alignment:" in proc.stdout
-    # bad input: one clean line naming the argument, no traceback, non-zero exit
-    bad = subprocess.run([*tool, "--task", "kitti"], env=env, capture_output=True, text=True, timeout=600)
-    assert bad.returncode == 2 and "--task: 'kitti' is not a task of this run" in bad.stderr
-    assert "Traceback" not in bad.stderr
-    bad = subprocess.run([*tool, "--model", "context"], env=env, capture_output=True, text=True, timeout=600)
-    assert bad.returncode == 2 and "--model: this run has no context model" in bad.stderr
-    missing = subprocess.run(
-        [*tool[:2], str(tmp_path / "nowhere")], env=env, capture_output=True, text=True, timeout=600
-    )
-    assert missing.returncode == 2 and "checkpoint: no file" in missing.stderr
-    assert "Traceback" not in missing.stderr
+    # bad input: one clean line naming the argument and exit 2 (in-process: no interpreter start per case)
+    monkeypatch.setenv("MINIDEPTHCL_DATA", env["MINIDEPTHCL_DATA"])
+    cases = [
+        ([str(run_dir), "--task", "kitti"], "--task: 'kitti' is not a task of this run"),
+        ([str(run_dir), "--model", "context"], "--model: this run has no context model"),
+        ([str(tmp_path / "nowhere")], "checkpoint: no file"),
+    ]
+    for argv, message in cases:
+        assert la.main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and message in err and err.count("\n") == 1
