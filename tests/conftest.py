@@ -26,3 +26,17 @@ def smoke_run(tmp_path_factory) -> tuple[Path, dict[str, str]]:
     train += ["--tasks", "vkitti2", "nyuv2", "--threads", "1", "--quiet", "--out", str(run_dir)]
     subprocess.run(train, env=env, check=True, capture_output=True, text=True, timeout=600)
     return run_dir, env
+
+
+@pytest.fixture
+def expect_clean_errors(capsys):
+    """``check(main, cases)``: each ``(argv, message)`` makes the tool's ``main(argv)`` print one line,
+    ``error: ...`` containing ``message``, on stderr and return 2 (the CLI convention: no traceback)."""
+
+    def check(main, cases: list[tuple[list[str], str]]) -> None:
+        for argv, message in cases:
+            assert main(argv) == 2, argv
+            err = capsys.readouterr().err
+            assert err.startswith("error: ") and message in err and err.count("\n") == 1, err
+
+    return check

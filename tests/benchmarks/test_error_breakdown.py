@@ -98,7 +98,7 @@ def test_breakdown_rejects_bad_bins_and_gt_without_valid_pixels():
         eb.breakdown(np.zeros((1, 1, 2, 2)), gt, None, 0.1, 10.0)
 
 
-def test_on_a_trained_run_end_to_end(smoke_run, tmp_path, monkeypatch, capsys):
+def test_on_a_trained_run_end_to_end(smoke_run, tmp_path, monkeypatch, expect_clean_errors):
     run_dir, env = smoke_run
     tool = [sys.executable, str(REPO / "benchmarks" / "error_breakdown.py"), str(run_dir)]
     proc = subprocess.run([*tool, "--tasks", "nyuv2"], env=env, capture_output=True, text=True, timeout=600)
@@ -117,7 +117,4 @@ def test_on_a_trained_run_end_to_end(smoke_run, tmp_path, monkeypatch, capsys):
         ([str(run_dir), "--model", "context"], "--model: this run has no context model"),
         ([str(tmp_path / "nowhere")], "checkpoint: no file"),
     ]
-    for argv, message in cases:
-        assert eb.main(argv) == 2
-        err = capsys.readouterr().err
-        assert err.startswith("error: ") and message in err and err.count("\n") == 1
+    expect_clean_errors(eb.main, cases)

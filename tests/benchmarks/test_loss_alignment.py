@@ -100,7 +100,7 @@ def test_alignment_rejects_bad_bins_and_non_positive_gt():
         la.alignment(frames, K, T, gt)
 
 
-def test_on_a_trained_run_end_to_end(smoke_run, tmp_path, monkeypatch, capsys):
+def test_on_a_trained_run_end_to_end(smoke_run, tmp_path, monkeypatch, expect_clean_errors):
     run_dir, env = smoke_run
     tool = [sys.executable, str(REPO / "benchmarks" / "loss_alignment.py"), str(run_dir)]
     proc = subprocess.run([*tool, "--task", "vkitti2"], env=env, capture_output=True, text=True, timeout=600)
@@ -117,7 +117,4 @@ def test_on_a_trained_run_end_to_end(smoke_run, tmp_path, monkeypatch, capsys):
         ([str(run_dir), "--model", "context"], "--model: this run has no context model"),
         ([str(tmp_path / "nowhere")], "checkpoint: no file"),
     ]
-    for argv, message in cases:
-        assert la.main(argv) == 2
-        err = capsys.readouterr().err
-        assert err.startswith("error: ") and message in err and err.count("\n") == 1
+    expect_clean_errors(la.main, cases)
