@@ -33,7 +33,7 @@ import torch
 
 from minidepthcl.cli import ensure_data
 from minidepthcl.errors import ConfigError, MiniDepthCLError
-from minidepthcl.evaluation.evaluate import predict_test_set
+from minidepthcl.evaluation.evaluate import bin_means, predict_test_set, quantile_bins
 from minidepthcl.experiment import load_run, load_tasks, select_model
 from minidepthcl.io import write_json_and_markdown
 from minidepthcl.reference.metrics import depth_errors, valid_mask
@@ -76,8 +76,6 @@ def breakdown(
         (median over images of ``|log(median scale / best scale)|``), ``per_sequence``, ``by_depth`` and
         ``by_row``.
     """
-    if not isinstance(bins, int) or bins < 1:
-        raise ConfigError(f"bins: expected an integer >= 1, got {bins!r}")
     gt, pred = np.asarray(gt, np.float64), np.asarray(pred, np.float64)
     valid = valid_mask(gt, min_depth, max_depth, crop)
     constant = depth_errors(gt, np.ones_like(gt), min_depth, max_depth, crop=crop)["abs_rel"]
@@ -100,20 +98,7 @@ def breakdown(
     g_all, e_all, log_all, band_all = (np.concatenate(x) for x in (g_all, e_all, log_all, band_all))
     per_image = np.array(per_image)
 
-    edges = np.quantile(g_all, np.linspace(0, 1, bins + 1))
-    which = np.clip(np.searchsorted(edges, g_all, side="right") - 1, 0, bins - 1)
-    by_depth = []
-    for k in range(bins):
-        inside = which == k  # empty only when ties make two edges equal
-        by_depth.append(
-            {
-                "gt_from": float(edges[k]),
-                "gt_to": float(edges[k + 1]),
-                "pixels": float(inside.mean()),
-                "rel_error": float(e_all[inside].mean()) if inside.any() else float("nan"),
-                "log_ratio": float(log_all[inside].mean()) if inside.any() else float("nan"),
-            }
-        )
+    by_depth = bin_means(*quantile_bins(g_all, bins), {"rel_error": e_all, "log_ratio": log_all})
     by_row = {
         name: {"pixels": float(np.mean(band_all == k)), "rel_error": float(e_all[band_all == k].mean())}
         for k, name in enumerate(ROWS)

@@ -37,11 +37,11 @@ import torch
 from minidepthcl.cli import ensure_data
 from minidepthcl.data.synthetic import load_synthetic_task
 from minidepthcl.errors import ConfigError, MiniDepthCLError
-from minidepthcl.evaluation.evaluate import predict_depth
+from minidepthcl.evaluation.evaluate import bin_means, predict_depth, quantile_bins
 from minidepthcl.experiment import load_run, select_model
 from minidepthcl.io import write_json_and_markdown
 from minidepthcl.models import DepthPoseModel
-from minidepthcl.ops import objective
+from minidepthcl.ops import objective, photometric
 
 EXPONENTS = (0.0, 0.5, 0.7, 0.85, 1.0, 1.15, 1.3)
 PATH = (0.0, 0.25, 0.5, 0.75, 1.0)
@@ -55,36 +55,27 @@ def photometric_maps(
     rho: float = 0.85,
     padding: str = "zeros",
     automask: bool = True,
-    min_depth: float = 0.1,
-    max_depth: float = 100.0,
     chunk: int = 32,
 ) -> torch.Tensor:
-    """The photometric term's per-pixel loss ``(N, H, W)`` (float64) of warping with ``depth`` and ``T``.
+    """The photometric term's per-pixel loss ``(N, H, W)`` (float64) of warping with ``depth`` and ``T``:
+    :func:`~minidepthcl.ops.objective.synthesize_targets` and
+    :func:`~minidepthcl.ops.photometric.min_reprojection`, what ``depth_loss`` computes at each scale.
 
     Args:
         frames: ``(N, 3, 3, H, W)`` float in [0, 1], (t-1, t, t+1).
         K: ``(N, 3, 3)`` intrinsics; T: ``(N, 2, 4, 4)`` ``T_{s<-t}`` for (t-1, t+1).
-        depth: ``(N, 1, H, W)`` depth in metres, inside ``(min_depth, max_depth)`` (it is passed through the
-            networks' disparity parametrisation, as a prediction would be).
+        depth: ``(N, 1, H, W)`` depth in metres, > 0.
     """
     out = []
     for s in range(0, len(frames), chunk):
-        f, d = frames[s : s + chunk].float(), depth[s : s + chunk].double()
-        disp = ((1.0 / d - 1.0 / max_depth) / (1.0 / min_depth - 1.0 / max_depth)).float()
-        r = objective.depth_loss(
-            f[:, 1],
-            f[:, [0, 2]],
-            [disp],
-            K[s : s + chunk].float(),
-            T[s : s + chunk].float(),
-            rho=rho,
-            smoothness_weight=0.0,
-            min_depth=min_depth,
-            max_depth=max_depth,
-            padding=padding,
-            automask=automask,
+        f = frames[s : s + chunk].float()
+        target, sources = f[:, 1], f[:, [0, 2]]
+        d = depth[s : s + chunk].float()[None]  # one "scale"
+        warped = objective.synthesize_targets(
+            sources, d, K[s : s + chunk].float(), T[s : s + chunk].float(), padding
         )
-        out.append(r["loss_maps"][0, :, 0].double())
+        loss_map, _ = photometric.min_reprojection(target, warped[0], sources if automask else None, rho)
+        out.append(loss_map[:, 0].double())
     return torch.cat(out)
 
 
@@ -113,11 +104,10 @@ def alignment(
         pred_T: ``(N, 2, 4, 4)`` the run's own pose, or None.
         exponents, path: the GT log-range exponents and the prediction-to-GT path steps.
         bins: GT-depth quantile bins.
-        loss: ``rho``, ``padding``, ``automask``, ``min_depth``, ``max_depth`` of :func:`photometric_maps`.
+        loss: ``rho``, ``padding``, ``automask`` of :func:`photometric_maps`.
     """
-    if not isinstance(bins, int) or bins < 1:
-        raise ConfigError(f"bins: expected an integer >= 1, got {bins!r}")
     gt = gt.double()
+    edges, which = quantile_bins(gt[:, 0].numpy().ravel(), bins)
     if not bool((gt > 0).all()):
         raise ConfigError("gt: expected depth > 0 everywhere (clamp it to the depth range first)")
     median = _per_image_median(gt)
@@ -133,9 +123,6 @@ def alignment(
             for e in exponents
         ],
     }
-    g = gt[:, 0]
-    edges = np.quantile(g.numpy(), np.linspace(0, 1, bins + 1))
-    which = np.clip(np.searchsorted(edges, g.numpy(), side="right") - 1, 0, bins - 1)
     if pred is None:
         return report
     pred = pred.double()
@@ -151,20 +138,8 @@ def alignment(
     report["pred_loss"] = float(pred_maps.mean())
     if pred_T is not None:
         report["own_pose_loss"] = float(photometric_maps(frames, K, pred_T, pred, **loss).mean())
-    log_ratio = (scaled[:, 0] / g).log()
-    report["by_depth"] = []
-    for k in range(bins):
-        inside = torch.from_numpy(which == k)
-        report["by_depth"].append(
-            {
-                "gt_from": float(edges[k]),
-                "gt_to": float(edges[k + 1]),
-                "pixels": float(inside.double().mean()),
-                "gt_loss": float(gt_maps[inside].mean()) if inside.any() else float("nan"),
-                "pred_loss": float(pred_maps[inside].mean()) if inside.any() else float("nan"),
-                "log_ratio": float(log_ratio[inside].mean()) if inside.any() else float("nan"),
-            }
-        )
+    columns = {"gt_loss": gt_maps, "pred_loss": pred_maps, "log_ratio": (scaled / gt)[:, 0].log()}
+    report["by_depth"] = bin_means(edges, which, {k: v.numpy().ravel() for k, v in columns.items()})
     return report
 
 
@@ -179,7 +154,7 @@ def run_alignment(
     """:func:`alignment` of ``model`` on every triplet of ``task`` (a synthetic task with depth and poses).
 
     ``loss`` holds :func:`photometric_maps`' settings; ``depth_range`` is the model's ``disp_to_depth``
-    range. GT and prediction are clamped just inside ``loss``' depth range (the GT has 0 at invalid pixels).
+    range, which the GT (0 at invalid pixels) is clamped to: the depths a prediction can take.
     """
     b = task.batch(np.arange(len(task)))
     if "depth" not in b or "gt_T" not in b:
@@ -196,9 +171,8 @@ def run_alignment(
                 poses.append(model.forward_pose(f[:, 1], f[:, [0, 2]]).T)
     finally:
         model.train(was_training)
-    gt = b["depth"].double().clamp(min=loss["min_depth"] * 1.0001, max=loss["max_depth"] * 0.9999)
-    pred = torch.cat(preds).clamp(min=loss["min_depth"] * 1.0001, max=loss["max_depth"] * 0.9999)
-    return alignment(frames, b["K"], b["gt_T"], gt, pred, torch.cat(poses), **kw, **loss)
+    gt = b["depth"].double().clamp(*depth_range)
+    return alignment(frames, b["K"], b["gt_T"], gt, torch.cat(preds), torch.cat(poses), **kw, **loss)
 
 
 def to_markdown(report: dict[str, Any]) -> str:
@@ -257,7 +231,6 @@ def main(argv: list[str] | None = None) -> int:
         )
         t = cfg.train
         loss = {"rho": t.rho, "padding": t.padding, "automask": t.automask}
-        loss |= {"min_depth": t.min_depth, "max_depth": t.max_depth}
         report = {"run": str(args.run), "model": args.model, "task": name, "split": args.split}
         depth_range = (cfg.model.min_depth, cfg.model.max_depth)
         report |= run_alignment(model, task, loss, depth_range, bins=args.bins)

@@ -13,7 +13,7 @@ import torch
 from torch import nn
 
 from minidepthcl.continual.oracle import oracle_transform, scale_invariant_log_loss
-from minidepthcl.data.augment import color_jitter, flip_batch, flip_pose
+from minidepthcl.data.augment import color_jitter, flip_batch, flip_images, flip_pose
 from minidepthcl.models import DepthPoseModel
 from minidepthcl.ops import objective
 
@@ -90,9 +90,7 @@ def prepare_inputs(
     if flip:
         frames, K = flip_batch(frames, K, flips)
         gt_T = None if gt_T is None else flip_pose(gt_T, flips)
-        if gt_depth is not None:
-            mask = torch.from_numpy(flips).to(gt_depth.device)[:, None, None, None]
-            gt_depth = torch.where(mask, gt_depth.flip(-1), gt_depth)
+        gt_depth = None if gt_depth is None else flip_images(gt_depth, flips)
     net_frames = color_jitter(frames, rng) if jitter else frames
     n_memory = 0 if memory is None else int(memory["frames"].shape[0])
     return StepInputs(net_frames, frames, K, n_memory, gt_T, gt_depth)

@@ -47,11 +47,19 @@ def flip_batch(frames: torch.Tensor, K: torch.Tensor, flip: np.ndarray) -> tuple
         return frames, K
     mask = torch.from_numpy(flip.astype(bool)).to(frames.device)
     W = frames.shape[-1]
-    frames = torch.where(mask[:, None, None, None, None], frames.flip(-1), frames)
+    frames = flip_images(frames, flip)
     K_flipped = K.clone()
     K_flipped[:, 0, 2] = (W - 1) - K[:, 0, 2]
     K_flipped[:, 0, 1] = -K[:, 0, 1]
     return frames, torch.where(mask[:, None, None], K_flipped, K)
+
+
+def flip_images(x: torch.Tensor, flip: np.ndarray) -> torch.Tensor:
+    """``x`` ``(B, ..., W)`` (frames, depth maps) mirrored along its last axis where ``flip`` ``(B,)``."""
+    if not flip.any():
+        return x
+    mask = torch.from_numpy(flip.astype(bool)).to(x.device).reshape(-1, *([1] * (x.ndim - 1)))
+    return torch.where(mask, x.flip(-1), x)
 
 
 def flip_pose(T: torch.Tensor, flip: np.ndarray) -> torch.Tensor:

@@ -9,7 +9,7 @@ import torch
 import torch.nn.functional as F
 
 from minidepthcl.data.tasks import TaskSource
-from minidepthcl.errors import DataError
+from minidepthcl.errors import ConfigError, DataError
 from minidepthcl.models import DepthPoseModel
 from minidepthcl.ops import camera, metrics
 
@@ -103,3 +103,26 @@ def evaluate_tasks(
 ) -> list[dict[str, float]]:
     """:func:`evaluate_task` on every test set: one row of the task-wise matrices A."""
     return [evaluate_task(model, t, device, batch_size, min_depth, max_depth) for t in tasks]
+
+
+def quantile_bins(values: np.ndarray, bins: int) -> tuple[np.ndarray, np.ndarray]:
+    """Equal-count bins of 1D ``values`` (e.g. the GT depth of pooled pixels): the ``bins + 1`` edges (the
+    quantiles) and each value's bin in ``0 .. bins - 1`` (the maximum goes in the last bin)."""
+    if not isinstance(bins, int) or bins < 1:
+        raise ConfigError(f"bins: expected an integer >= 1, got {bins!r}")
+    values = np.asarray(values)
+    edges = np.quantile(values, np.linspace(0, 1, bins + 1))
+    return edges, np.clip(np.searchsorted(edges, values, side="right") - 1, 0, bins - 1)
+
+
+def bin_means(edges: np.ndarray, which: np.ndarray, columns: dict[str, np.ndarray]) -> list[dict[str, float]]:
+    """One row per bin of :func:`quantile_bins` of the GT depth: its edges ``gt_from`` / ``gt_to``, its share
+    of the pixels (``pixels``) and the mean of every column over them (NaN for a bin that ties left empty)."""
+    rows = []
+    for k in range(len(edges) - 1):
+        inside = which == k
+        row = {"gt_from": float(edges[k]), "gt_to": float(edges[k + 1]), "pixels": float(inside.mean())}
+        for name, col in columns.items():
+            row[name] = float(np.asarray(col)[inside].mean()) if inside.any() else float("nan")
+        rows.append(row)
+    return rows
