@@ -14,9 +14,11 @@ pose** it is evaluated under
 * and by GT-depth quantile: the loss under the truth and under the prediction, and the prediction's mean
   ``log(pred / gt)``.
 
-It also gives the loss the run actually reached: its own depth with its own pose (eval mode), the objective
-it was minimising. If that is well above the loss under the truth, the network did not find the minimum the
-loss has; if the truth were not the minimum, the loss itself would be at fault.
+With it come the run's own abs_rel on the same images (the CUDE metric), and the loss the run actually
+reached: its own depth with its own pose (eval mode), the objective it was minimising. If that is well above
+the loss under the truth, the network did not find the minimum the loss has; if the truth were not the
+minimum, the loss itself would be at fault. Every mean is over the pixels with a GT depth (street domains:
+the sky beyond the 80 m of GT is left out, as the metrics leave it).
 
     python benchmarks/loss_alignment.py runs/nyuv2 --task nyuv2
 
@@ -41,7 +43,7 @@ from minidepthcl.evaluation.evaluate import bin_means, predict_depth, quantile_b
 from minidepthcl.experiment import load_run, select_model
 from minidepthcl.io import write_json_and_markdown
 from minidepthcl.models import DepthPoseModel
-from minidepthcl.ops import objective, photometric
+from minidepthcl.ops import metrics, objective, photometric
 
 EXPONENTS = (0.0, 0.5, 0.7, 0.85, 1.0, 1.15, 1.3)
 PATH = (0.0, 0.25, 0.5, 0.75, 1.0)
@@ -79,8 +81,9 @@ def photometric_maps(
     return torch.cat(out)
 
 
-def _per_image_median(x: torch.Tensor) -> torch.Tensor:
-    return x.flatten(1).median(dim=1).values[:, None, None, None]
+def _per_image_median(x: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """The median of every image's valid pixels, ``(N, 1, 1, 1)``."""
+    return torch.stack([x[i][valid[i]].median() for i in range(len(x))])[:, None, None, None]
 
 
 def alignment(
@@ -93,53 +96,59 @@ def alignment(
     exponents: Sequence[float] = EXPONENTS,
     path: Sequence[float] = PATH,
     bins: int = 5,
+    valid: torch.Tensor | None = None,
     **loss: Any,
 ) -> dict[str, Any]:
     """The report of the module docstring for one task's triplets.
 
+    Every loss and ratio is a mean over the ``valid`` pixels; the others (e.g. sky beyond the GT range) are
+    still warped with the depth ``gt`` gives them but do not count.
+
     Args:
         frames, K: as for :func:`photometric_maps`; gt_T: ``(N, 2, 4, 4)`` ground-truth ``T_{s<-t}``.
-        gt: ``(N, 1, H, W)`` GT depth, > 0 everywhere (clamp it to the depth range first).
+        gt: ``(N, 1, H, W)`` GT depth, > 0 everywhere (invalid pixels filled, clamped to the depth range).
         pred: ``(N, 1, H, W)`` the run's depth, or None (then only the GT rows).
         pred_T: ``(N, 2, 4, 4)`` the run's own pose, or None.
         exponents, path: the GT log-range exponents and the prediction-to-GT path steps.
-        bins: GT-depth quantile bins.
+        bins: GT-depth quantile bins (of the valid pixels).
+        valid: ``(N, 1, H, W)`` bool, the pixels with a GT depth; None: all.
         loss: ``rho``, ``padding``, ``automask`` of :func:`photometric_maps`.
     """
     gt = gt.double()
-    edges, which = quantile_bins(gt[:, 0].numpy().ravel(), bins)
+    valid = torch.ones_like(gt, dtype=torch.bool) if valid is None else valid.bool()
     if not bool((gt > 0).all()):
         raise ConfigError("gt: expected depth > 0 everywhere (clamp it to the depth range first)")
-    median = _per_image_median(gt)
+    if not bool(valid.flatten(1).any(1).all()):
+        raise ConfigError("valid: expected at least one valid pixel in every image")
+    v = valid[:, 0]
+    edges, which = quantile_bins(gt[:, 0][v].numpy(), bins)
+
+    def mean_loss(T: torch.Tensor, depth: torch.Tensor) -> float:
+        return float(photometric_maps(frames, K, T, depth, **loss)[v].mean())
+
+    median = _per_image_median(gt, valid)
     gt_maps = photometric_maps(frames, K, gt_T, gt, **loss)
     report: dict[str, Any] = {
         "images": len(gt),
-        "gt_loss": float(gt_maps.mean()),
+        "valid_pixels": float(valid.double().mean()),
+        "gt_loss": float(gt_maps[v].mean()),
         "gt_exponent": [
-            {
-                "exponent": float(e),
-                "loss": float(photometric_maps(frames, K, gt_T, median * (gt / median) ** e, **loss).mean()),
-            }
-            for e in exponents
+            {"exponent": float(e), "loss": mean_loss(gt_T, median * (gt / median) ** e)} for e in exponents
         ],
     }
     if pred is None:
         return report
     pred = pred.double()
-    scaled = pred * median / _per_image_median(pred)
+    scaled = pred * median / _per_image_median(pred, valid)
     report["pred_path"] = [
-        {
-            "step": float(step),
-            "loss": float(photometric_maps(frames, K, gt_T, scaled ** (1 - step) * gt**step, **loss).mean()),
-        }
-        for step in path
+        {"step": float(step), "loss": mean_loss(gt_T, scaled ** (1 - step) * gt**step)} for step in path
     ]
     pred_maps = photometric_maps(frames, K, gt_T, scaled, **loss)
-    report["pred_loss"] = float(pred_maps.mean())
+    report["pred_loss"] = float(pred_maps[v].mean())
     if pred_T is not None:
-        report["own_pose_loss"] = float(photometric_maps(frames, K, pred_T, pred, **loss).mean())
+        report["own_pose_loss"] = mean_loss(pred_T, pred)
     columns = {"gt_loss": gt_maps, "pred_loss": pred_maps, "log_ratio": (scaled / gt)[:, 0].log()}
-    report["by_depth"] = bin_means(edges, which, {k: v.numpy().ravel() for k, v in columns.items()})
+    report["by_depth"] = bin_means(edges, which, {k: c[v].numpy() for k, c in columns.items()})
     return report
 
 
@@ -154,7 +163,8 @@ def run_alignment(
     """:func:`alignment` of ``model`` on every triplet of ``task`` (a synthetic task with depth and poses).
 
     ``loss`` holds :func:`photometric_maps`' settings; ``depth_range`` is the model's ``disp_to_depth``
-    range, which the GT (0 at invalid pixels) is clamped to: the depths a prediction can take.
+    range. The GT's invalid pixels (0: sky beyond the GT range, ...) are left out of every mean and warped
+    as far as the range allows; the GT is clamped to the range, the depths a prediction can take.
     """
     b = task.batch(np.arange(len(task)))
     if "depth" not in b or "gt_T" not in b:
@@ -171,18 +181,26 @@ def run_alignment(
                 poses.append(model.forward_pose(f[:, 1], f[:, [0, 2]]).T)
     finally:
         model.train(was_training)
-    gt = b["depth"].double().clamp(*depth_range)
-    return alignment(frames, b["K"], b["gt_T"], gt, torch.cat(preds), torch.cat(poses), **kw, **loss)
+    valid = b["depth"] > 0
+    gt = torch.where(valid, b["depth"].double(), depth_range[1]).clamp(*depth_range)
+    preds, poses = torch.cat(preds), torch.cat(poses)
+    report = alignment(frames, b["K"], b["gt_T"], gt, preds, poses, valid=valid, **kw, **loss)
+    ev = task.eval  # the run's own metric on this split: how well it fits the images it was trained on
+    errors = metrics.depth_errors(
+        b["depth"].double(), preds.double(), ev.min_depth, ev.max_depth, crop=ev.crop
+    )
+    return {"abs_rel": float(errors["abs_rel"].mean()), **report}
 
 
 def to_markdown(report: dict[str, Any]) -> str:
     r = report
     lines = [
         f"# Loss alignment: {r['run']} ({r['model']} model), {r['task']} {r['split']}, "
-        f"{r['images']} triplets",
+        f"{r['images']} triplets, the {100 * r['valid_pixels']:.0f} % of pixels with a GT depth",
         "",
-        f"Photometric term with the GT pose: GT depth {r['gt_loss']:.4f}; the run's depth (median-scaled) "
-        f"{r['pred_loss']:.4f}. With its own pose the run reached {r['own_pose_loss']:.4f}.",
+        f"The run's abs_rel on these images: {r['abs_rel']:.3f}. Photometric term with the GT pose: GT "
+        f"depth {r['gt_loss']:.4f}; the run's depth (median-scaled) {r['pred_loss']:.4f}. With its own pose "
+        f"the run reached {r['own_pose_loss']:.4f}.",
         "",
         "| GT log range x | " + " | ".join(f"{e['exponent']:g}" for e in r["gt_exponent"]) + " |",
         "|---|" + "---|" * len(r["gt_exponent"]),

@@ -91,6 +91,26 @@ def test_alignment_of_a_compressed_map_on_two_planes():
     assert "pred_path" not in r  # no prediction given: only the GT rows
 
 
+def test_alignment_scores_only_the_valid_pixels():
+    """Pixels without GT (here a band warped at a wrong depth) leave every mean over the valid ones alone."""
+    frames, K, T, gt = _plane_video()
+    g = torch.Generator().manual_seed(3)
+    pred = gt * (1 + 0.5 * torch.rand(gt.shape, generator=g, dtype=torch.float64))
+    valid = torch.ones_like(gt, dtype=torch.bool)
+    valid[..., :, 10:14] = False
+    wrong = gt.clone()
+    wrong[..., :, 10:14] = 50.0  # what a filled-in sky might get
+    r = la.alignment(frames, K, T, wrong, pred, T, bins=2, valid=valid)
+    maps = la.photometric_maps(frames, K, T, wrong)[valid[:, 0]]
+    assert r["valid_pixels"] == pytest.approx(20 / 24)
+    assert r["gt_loss"] == pytest.approx(float(maps.mean()), abs=1e-12)
+    assert sum(d["pixels"] for d in r["by_depth"]) == pytest.approx(1.0)
+    everything = la.alignment(frames, K, T, wrong, pred, T, bins=2)
+    assert everything["gt_loss"] > r["gt_loss"] + 0.01  # the band counts only without the mask
+    with pytest.raises(ValueError, match="valid: expected at least one valid pixel in every image"):
+        la.alignment(frames, K, T, gt, valid=torch.zeros_like(valid))
+
+
 def test_alignment_rejects_bad_bins_and_non_positive_gt():
     frames, K, T, gt = _plane_video()
     with pytest.raises(ValueError, match="bins: expected an integer >= 1"):
@@ -109,6 +129,7 @@ def test_on_a_trained_run_end_to_end(smoke_run, tmp_path, monkeypatch, expect_cl
     assert report["task"] == "vkitti2" and report["split"] == "train" and (run_dir / "alignment.md").is_file()
     assert report["images"] == 2 * 4  # smoke: 2 training sequences of 6 frames, 4 triplets each
     assert all(np.isfinite(report[k]) for k in ("gt_loss", "pred_loss", "own_pose_loss"))
+    assert 0 < report["abs_rel"] < 10 and report["valid_pixels"] > 0.5
     assert "# Loss alignment:" in proc.stdout
     # bad input: one clean line naming the argument and exit 2 (in-process: no interpreter start per case)
     monkeypatch.setenv("MINIDEPTHCL_DATA", env["MINIDEPTHCL_DATA"])
