@@ -40,7 +40,7 @@ from minidepthcl.config import SEQUENCES, build_config
 from minidepthcl.continual.trainer import Trainer
 from minidepthcl.data.synthetic import load_synthetic_task
 from minidepthcl.data.tasks import TaskData
-from minidepthcl.evaluation.evaluate import predict_depth
+from minidepthcl.evaluation.evaluate import pose_errors, predict_depth, predict_poses
 from minidepthcl.io import atomic_write_bytes, write_json_and_markdown
 from minidepthcl.ops import photometric, warp
 from minidepthcl.reference import metrics as ref_metrics
@@ -90,41 +90,29 @@ def baselines(train: TaskData, test: TaskData) -> dict[str, Any]:
 @torch.no_grad()
 def pose_health(model, test: TaskData, device: str = "cpu") -> dict[str, float]:
     """Translation cosine per source, rotation error, scale ratio, depth median and floor fraction."""
+    predicted, gt = predict_poses(model, test, device)
+    err = [pose_errors(predicted[:, k], gt[:, k]) for k in range(predicted.shape[1])]  # t-1, t+1
     was = model.training
     model.eval()
-    cos, rot, ratio, med, floor = [[], []], [], [], [], []
+    med, floor = [], []
     for start in range(0, len(test), 16):
-        b = test.batch(np.arange(start, min(start + 16, len(test))))
-        frames = b["frames"].to(device).float() / 255
-        T = model.forward_pose(frames[:, 1], frames[:, [0, 2]]).T.double().cpu()
-        gt = b["gt_T"].double()
-        for k in range(2):
-            tp, tg = T[:, k, :3, 3], gt[:, k, :3, 3]
-            moving = tg.norm(dim=1) > 1e-3
-            c = torch.nn.functional.cosine_similarity(tp, tg, dim=1)[moving]
-            cos[k].append(c)
-            ratio.append((tg.norm(dim=1) / tp.norm(dim=1).clamp(min=1e-9))[moving])
-            R = T[:, k, :3, :3].transpose(1, 2) @ gt[:, k, :3, :3]
-            angle = torch.arccos(((R.diagonal(dim1=1, dim2=2).sum(1) - 1) / 2).clamp(-1, 1))
-            rot.append(torch.rad2deg(angle))
-        depth = predict_depth(model, frames[:, 1])
+        frames = test.batch(np.arange(start, min(start + 16, len(test))))["frames"]
+        depth = predict_depth(model, frames[:, 1].to(device).float() / 255)
         med.append(depth.flatten(1).median(1).values.cpu())
         floor.append((depth < 0.11).float().mean((1, 2, 3)).cpu())
     model.train(was)
 
-    def mean(xs):
-        x = torch.cat(xs)
-        return float(x.mean()) if len(x) else float("nan")
+    def mean(x) -> float:
+        return float(np.mean(x)) if len(x) else float("nan")
 
+    ratio = np.concatenate([e["gt_over_pred"][e["moving"]] for e in err])
     return {
-        "cos_t_minus": mean(cos[0]),
-        "cos_t_plus": mean(cos[1]),
-        "rot_err_deg": mean(rot),
-        "gt_over_pred_translation": float(torch.cat(ratio).median())
-        if torch.cat(ratio).numel()
-        else float("nan"),
-        "depth_median": mean(med),
-        "depth_floor_fraction": mean(floor),
+        "cos_t_minus": mean(err[0]["cos"][err[0]["moving"]]),
+        "cos_t_plus": mean(err[1]["cos"][err[1]["moving"]]),
+        "rot_err_deg": mean(np.concatenate([e["rot_deg"] for e in err])),
+        "gt_over_pred_translation": float(np.median(ratio)) if len(ratio) else float("nan"),
+        "depth_median": mean(torch.cat(med).numpy()),
+        "depth_floor_fraction": mean(torch.cat(floor).numpy()),
     }
 
 

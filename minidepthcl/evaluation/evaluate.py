@@ -126,3 +126,52 @@ def bin_means(edges: np.ndarray, which: np.ndarray, columns: dict[str, np.ndarra
             row[name] = float(np.asarray(col)[inside].mean()) if inside.any() else float("nan")
         rows.append(row)
     return rows
+
+
+@torch.no_grad()
+def predict_poses(
+    model: DepthPoseModel, task: TaskSource, device: str = "cpu", batch_size: int = 16
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The pose network's ``T_{s<-t}`` and the ground truth for every triplet of ``task`` (eval mode).
+
+    Returns:
+        ``(predicted, gt)``, both ``(N, S, 4, 4)`` float64 on the CPU, sources in the order (t-1, t+1).
+
+    Raises:
+        DataError: the task has no ground-truth poses.
+    """
+    was = model.training
+    model.eval()
+    predicted, gt = [], []
+    for start in range(0, len(task), batch_size):
+        b = task.batch(np.arange(start, min(start + batch_size, len(task))))
+        if "gt_T" not in b:
+            raise DataError(f"data: task {task.name!r} has no ground-truth poses")
+        frames = b["frames"].to(device).float() / 255
+        predicted.append(model.forward_pose(frames[:, 1], frames[:, [0, 2]]).T.double().cpu())
+        gt.append(b["gt_T"].double())
+    model.train(was)
+    return torch.cat(predicted), torch.cat(gt)
+
+
+def pose_errors(predicted: torch.Tensor, gt: torch.Tensor, min_motion: float = 1e-3) -> dict[str, np.ndarray]:
+    """Per-pair errors of relative poses ``(..., 4, 4)`` (flattened to ``(P,)``), the GT's convention.
+
+    Returns:
+        ``moving``: the pairs whose GT translation is at least ``min_motion`` (the translation figures are
+        only meaningful there); ``cos``: cosine between predicted and GT translation; ``gt_over_pred``:
+        ``|t_gt| / |t_pred|`` (the scale the networks chose); ``rot_deg``: geodesic angle of
+        ``R_pred^T R_gt`` in degrees; ``t_pred``, ``t_gt``: the translations ``(P, 3)``.
+    """
+    p, g = predicted.reshape(-1, 4, 4).double(), gt.reshape(-1, 4, 4).double()
+    tp, tg = p[:, :3, 3], g[:, :3, 3]
+    R = p[:, :3, :3].transpose(1, 2) @ g[:, :3, :3]
+    angle = torch.arccos(((R.diagonal(dim1=1, dim2=2).sum(1) - 1) / 2).clamp(-1, 1))
+    return {
+        "moving": (tg.norm(dim=1) >= min_motion).numpy(),
+        "cos": F.cosine_similarity(tp, tg, dim=1).numpy(),
+        "gt_over_pred": (tg.norm(dim=1) / tp.norm(dim=1).clamp(min=1e-9)).numpy(),
+        "rot_deg": torch.rad2deg(angle).numpy(),
+        "t_pred": tp.numpy(),
+        "t_gt": tg.numpy(),
+    }
