@@ -23,7 +23,6 @@ Writes ``breakdown.json`` and ``breakdown.md`` into ``--out`` (default: the run 
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 from typing import Any
@@ -32,10 +31,11 @@ import numpy as np
 import torch
 
 from minidepthcl.cli import ensure_data
-from minidepthcl.errors import ConfigError, MiniDepthCLError
+from minidepthcl.diagnostics import diagnostic_parser, run_diagnostic
+from minidepthcl.errors import ConfigError
 from minidepthcl.evaluation.evaluate import bin_means, predict_test_set, quantile_bins
-from minidepthcl.experiment import load_run, load_tasks, select_model
-from minidepthcl.io import write_json_and_markdown
+from minidepthcl.experiment import Run, load_tasks
+from minidepthcl.models import DepthPoseModel
 from minidepthcl.reference.metrics import depth_errors, valid_mask
 
 ROWS = ("top", "middle", "bottom")
@@ -158,25 +158,19 @@ def to_markdown(report: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("run", help="run directory with checkpoint.pt")
-    p.add_argument("--model", choices=("working", "context"), default="working")
+    p = diagnostic_parser(__doc__)
     p.add_argument("--tasks", nargs="+", help="test sets to break down (default: all of the run's)")
-    p.add_argument("--data-root", help="dataset root (default: the run's, rendered into the cache if needed)")
     p.add_argument("--bins", type=int, default=5, help="GT-depth quantile bins (default 5)")
-    p.add_argument("--out", help="output directory (default: the run directory)")
     args = p.parse_args(argv)
-    try:
-        torch.set_num_threads(1)
-        run = load_run(args.run)
-        model = select_model(run, args.model)
+
+    def build(run: Run, model: DepthPoseModel) -> dict[str, Any]:
         root = Path(args.data_root) if args.data_root else ensure_data(run.config, quiet=True)
         _, tests = load_tasks(run.config, root)
         names = [t.name for t in tests]
         for name in args.tasks or []:
             if name not in names:
                 raise ConfigError(f"--tasks: {name!r} is not a task of this run (its tasks: {names})")
-        report: dict[str, Any] = {"run": str(args.run), "model": args.model, "tasks": {}}
+        report: dict[str, Any] = {"tasks": {}}
         for task in tests:
             if args.tasks and task.name not in args.tasks:
                 continue
@@ -190,13 +184,9 @@ def main(argv: list[str] | None = None) -> int:
             report["tasks"][task.name] = breakdown(
                 gt, pred, sequence, ev.min_depth, ev.max_depth, ev.crop, args.bins
             )
-    except MiniDepthCLError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    text = to_markdown(report)
-    write_json_and_markdown(args.out or args.run, "breakdown", report, text)
-    print(text)
-    return 0
+        return report
+
+    return run_diagnostic(args, "breakdown", build, to_markdown)
 
 
 if __name__ == "__main__":

@@ -22,20 +22,16 @@ Writes ``pose.json`` and ``pose.md`` into ``--out`` (default: the run directory)
 
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from minidepthcl.cli import ensure_data
-from minidepthcl.data.synthetic import load_synthetic_task
-from minidepthcl.errors import ConfigError, MiniDepthCLError
+from minidepthcl.diagnostics import diagnostic_parser, run_diagnostic, synthetic_task_of_run
 from minidepthcl.evaluation.evaluate import pose_errors, predict_poses
-from minidepthcl.experiment import load_run, select_model
-from minidepthcl.io import write_json_and_markdown
+from minidepthcl.experiment import Run
+from minidepthcl.models import DepthPoseModel
 
 SOURCES = ("t-1", "t+1")
 
@@ -124,40 +120,22 @@ def to_markdown(report: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("run", help="run directory with checkpoint.pt")
+    p = diagnostic_parser(__doc__)
     p.add_argument("--task", help="the synthetic task (default: the run's last)")
     p.add_argument("--split", choices=("train", "test"), default="train")
-    p.add_argument("--model", choices=("working", "context"), default="working")
-    p.add_argument("--data-root", help="dataset root (default: the run's, rendered into the cache if needed)")
-    p.add_argument("--out", help="output directory (default: the run directory)")
     args = p.parse_args(argv)
-    try:
-        torch.set_num_threads(1)
-        run = load_run(args.run)
-        cfg = run.config
-        model = select_model(run, args.model)
-        if cfg.data.real:
-            raise ConfigError("run: a run on real data; the breakdown needs the synthetic GT poses")
-        tasks = list(cfg.data.tasks)
-        name = args.task or tasks[-1]
-        if name not in tasks:
-            raise ConfigError(f"--task: {name!r} is not a task of this run (its tasks: {tasks})")
-        root = Path(args.data_root) if args.data_root else ensure_data(cfg, quiet=True)
-        n = cfg.data.n_train_sequences if args.split == "train" else cfg.data.n_test_sequences
-        task = load_synthetic_task(
-            root, name, args.split, tasks.index(name), max_sequences=n, with_depth=False
-        )
+
+    def build(run: Run, model: DepthPoseModel) -> dict[str, Any]:
+        task = synthetic_task_of_run(run, args.task, args.split, args.data_root)
         predicted, gt = predict_poses(model, task)
-        report = {"run": str(args.run), "model": args.model, "task": name, "split": args.split}
-        report |= {"triplets": len(task), "sources": pose_breakdown(predicted, gt)}
-    except MiniDepthCLError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    text = to_markdown(report)
-    write_json_and_markdown(args.out or args.run, "pose", report, text)
-    print(text)
-    return 0
+        return {
+            "task": task.name,
+            "split": args.split,
+            "triplets": len(task),
+            "sources": pose_breakdown(predicted, gt),
+        }
+
+    return run_diagnostic(args, "pose", build, to_markdown)
 
 
 if __name__ == "__main__":

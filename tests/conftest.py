@@ -1,6 +1,8 @@
-"""Test-session settings shared by every test directory, and the trained smoke run the end-to-end tests of
-the benchmark tools share (trained once per session, only when a test asks for it)."""
+"""Test-session settings shared by every test directory, and what the tests of the benchmark tools share: the
+loader of their scripts and the trained smoke run of their end-to-end tests (trained once per session, only
+when a test asks for it)."""
 
+import importlib.util
 import os
 import subprocess
 import sys
@@ -12,6 +14,18 @@ import torch
 # One thread: the tests use tiny tensors, and OpenMP's 2-thread barriers slow small convolutions down by an
 # order of magnitude whenever the other core is busy.
 torch.set_num_threads(1)
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def load_benchmark(name: str):
+    """``benchmarks/<name>.py``, a script rather than a package module, imported as module ``name`` (and
+    registered in ``sys.modules``, so that its dataclasses resolve)."""
+    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
 
 
 @pytest.fixture(scope="session")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -10,22 +9,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import load_benchmark
 
 from minidepthcl.reference.metrics import depth_errors
 
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _module():
-    path = REPO / "benchmarks" / "error_breakdown.py"
-    spec = importlib.util.spec_from_file_location("error_breakdown", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["error_breakdown"] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-eb = _module()
+eb = load_benchmark("error_breakdown")
 
 
 def test_best_scale_by_hand():

@@ -2,22 +2,10 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
 import pytest
-
-REPO = Path(__file__).resolve().parents[2]
-
-
-def _module():
-    spec = importlib.util.spec_from_file_location("learnability", REPO / "benchmarks" / "learnability.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["learnability"] = module
-    spec.loader.exec_module(module)
-    return module
+from conftest import load_benchmark
 
 
 def _report(seed: int, abs_rel: list[float], extra_set: list[str] | None = None) -> dict:
@@ -43,7 +31,7 @@ def _report(seed: int, abs_rel: list[float], extra_set: list[str] | None = None)
 
 
 def test_merge_pools_seeds_and_recomputes_the_summary(tmp_path):
-    lm = _module()
+    lm = load_benchmark("learnability")
     files = []
     for seed, curve in ((0, [0.5, 0.30]), (1, [0.4, 0.20]), (2, [0.6, 0.25])):
         files.append(tmp_path / f"s{seed}.json")
@@ -60,7 +48,7 @@ def test_merge_pools_seeds_and_recomputes_the_summary(tmp_path):
 
 
 def test_merge_refuses_reports_of_different_settings(tmp_path):
-    lm = _module()
+    lm = load_benchmark("learnability")
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     a.write_text(json.dumps(_report(0, [0.3])))
     b.write_text(json.dumps(_report(1, [0.3], ["train.lr=1e-3"])))
@@ -69,7 +57,7 @@ def test_merge_refuses_reports_of_different_settings(tmp_path):
 
 
 def test_compare_tabulates_variants_against_their_own_constant_baseline(tmp_path):
-    lm = _module()
+    lm = load_benchmark("learnability")
     a, b = tmp_path / "a.json", tmp_path / "variant-b.json"
     a.write_text(json.dumps(_report(0, [0.5, 0.36])))  # constant 0.6 -> 0.60
     other = _report(0, [0.4, 0.27], ["train.lr=1e-3"])

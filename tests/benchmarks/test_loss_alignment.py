@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -11,19 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import load_benchmark
 
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _module():
-    path = REPO / "benchmarks" / "loss_alignment.py"
-    spec = importlib.util.spec_from_file_location("loss_alignment", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-la = _module()
+la = load_benchmark("loss_alignment")
 
 
 def _plane_video(seed: int = 0, H: int = 8, W: int = 24, shift: int = 2):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import subprocess
@@ -12,21 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import load_benchmark
 
 from minidepthcl.evaluation.evaluate import pose_errors
 
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _module():
-    path = REPO / "benchmarks" / "pose_breakdown.py"
-    spec = importlib.util.spec_from_file_location("pose_breakdown", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-pb = _module()
+pb = load_benchmark("pose_breakdown")
 
 
 def _transform(t, yaw_deg: float = 0.0) -> torch.Tensor:
