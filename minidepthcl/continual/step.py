@@ -135,9 +135,8 @@ def compute_losses(
     """
     frames, loss_frames = inputs.net_frames, inputs.loss_frames
     disps, T, K = _predict(working, frames, inputs.K, autocast)
-    if (
-        settings.oracle_depth
-    ):  # diagnostic: the GT depth supervises the depth network, nothing else is trained
+    if settings.oracle_depth:
+        # diagnostic: the GT depth supervises the depth network, nothing else is trained
         H, W = loss_frames.shape[-2:]
         _, depths = objective.upsampled_depths(disps, H, W, settings.min_depth, settings.max_depth)
         task = scale_invariant_log_loss(depths, inputs.gt_depth, settings.max_depth)
