@@ -74,6 +74,9 @@ class TrainConfig:
     max_depth: float = 100.0
     padding: str = "zeros"
     automask: bool = True
+    # Scale-normalised depth (not in the paper; ops.objective.normalise_depth_scale): 0 warps with the
+    # predicted depth; d > 0 rescales each predicted depth map to mean inverse depth 1 / d before warping.
+    depth_scale: float = 0.0
     # Diagnostics, never a recipe (continual/oracle.py; data with ground truth, no replay): warp with the
     # ground-truth pose ("pose"), or only its rotation / translation, in place of the pose network's; or
     # train the depth network on the ground-truth depth (scale-invariant log loss) instead of self-supervised.
@@ -334,6 +337,7 @@ def validate(cfg: RunConfig) -> None:
         ("train.grad_clip", cfg.train.grad_clip >= 0, "a number >= 0"),
         ("train.rho", 0 <= cfg.train.rho <= 1, "a number in [0, 1]"),
         ("train.smoothness_weight", cfg.train.smoothness_weight >= 0, "a number >= 0"),
+        ("train.depth_scale", cfg.train.depth_scale >= 0, "0 (off) or a depth > 0 in metres"),
         ("train.min_depth", 0 < cfg.train.min_depth < cfg.train.max_depth, "0 < min_depth < max_depth"),
         ("train.padding", cfg.train.padding in ("zeros", "border"), "'zeros' or 'border'"),
         ("train.amp", cfg.train.amp in ("off", "bf16", "fp16"), "'off', 'bf16' or 'fp16'"),
@@ -376,6 +380,11 @@ def validate(cfg: RunConfig) -> None:
                 f"train.{key}: needs the ground truth of every row, and the replay buffer keeps none: use a "
                 "method without replay (nct, joint)"
             )
+    if cfg.train.depth_scale > 0 and cfg.train.oracle_pose in ("pose", "translation"):
+        raise ConfigError(
+            "train.oracle_pose: the ground-truth translation is metric and scale-normalised depth "
+            "(train.depth_scale > 0) has no metric scale; use oracle_pose 'rotation' or depth_scale 0"
+        )
     if cfg.train.oracle_depth and cfg.train.oracle_pose != "off":
         raise ConfigError("train.oracle_pose: train.oracle_depth trains no pose; leave oracle_pose 'off'")
     if cfg.method.replay and cfg.method.buffer_size < 1:

@@ -28,6 +28,7 @@ class LossSettings:
     max_depth: float = 100.0
     padding: str = "zeros"
     automask: bool = True
+    depth_scale: float = 0.0
     beta: float = 0.0
     stc_crop: bool = True
     oracle_pose: str = "off"
@@ -155,6 +156,7 @@ def compute_losses(
         max_depth=settings.max_depth,
         padding=settings.padding,
         automask=settings.automask,
+        depth_scale=settings.depth_scale,
     )
     task = out["loss"]
     stc = torch.zeros((), device=task.device, dtype=task.dtype)
@@ -163,7 +165,11 @@ def compute_losses(
         H, W = loss_frames.shape[-2:]
         with torch.no_grad():
             cm_disps, cm_T, cm_K = _predict(context, frames[-m:], inputs.K[-m:], autocast)
-            _, cm_depths = objective.upsampled_depths(cm_disps, H, W, settings.min_depth, settings.max_depth)
+            cm_inv, cm_depths = objective.upsampled_depths(
+                cm_disps, H, W, settings.min_depth, settings.max_depth
+            )
+            if settings.depth_scale > 0:  # the context model warps as the working model does
+                cm_depths = objective.normalise_depth_scale(cm_inv, settings.depth_scale)
             synth_context = objective.synthesize_targets(
                 loss_frames[-m:, [0, 2]], cm_depths, cm_K, cm_T, padding=settings.padding
             )  # (n_scales, M, S, 3, H, W)

@@ -127,6 +127,7 @@ class Trainer:
             max_depth=t.max_depth,
             padding=t.padding,
             automask=t.automask,
+            depth_scale=t.depth_scale,
             beta=m.beta,
             stc_crop=m.stc_crop,
             oracle_pose=t.oracle_pose,

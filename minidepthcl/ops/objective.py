@@ -40,6 +40,7 @@ from minidepthcl.reference._checks import (
     check_generator,
     check_nonnegative,
     check_padding,
+    check_positive,
     check_positive_int,
     check_real,
     check_shape,
@@ -51,6 +52,7 @@ from minidepthcl.reference.photometric import AUTOMASK_TIE_TOLERANCE
 __all__ = [
     "crop_window",
     "depth_loss",
+    "normalise_depth_scale",
     "stc_loss",
     "stc_loss_in_windows",
     "stc_map",
@@ -109,6 +111,27 @@ def upsampled_depths(
     return inv.reshape(up.shape), depth.reshape(up.shape)
 
 
+def normalise_depth_scale(inv_depths: Tensor, mean_depth: float) -> Tensor:
+    """Torch mirror of :func:`minidepthcl.reference.objective.normalise_depth_scale` (differentiable).
+
+    Args:
+        inv_depths: ``(n_scales, B, 1, H, W)`` inverse depths > 0.
+        mean_depth: ``d > 0``: the harmonic mean depth of every normalised map.
+
+    Returns:
+        ``(n_scales, B, 1, H, W)`` depths whose inverse has mean ``1 / mean_depth`` in every map.
+    """
+    check_real("mean_depth", mean_depth)
+    if not mean_depth > 0:
+        raise ValueError(f"mean_depth: expected a depth > 0 in metres, got {mean_depth!r}")
+    check_float("inv_depths", inv_depths)
+    check_shape("inv_depths", inv_depths, ("n_scales", "B", 1, "H", "W"))
+    if debug_enabled():
+        check_finite("inv_depths", all_finite(inv_depths))
+        check_positive("inv_depths", bool((inv_depths > 0).all()), "inverse depth")
+    return inv_depths.mean(dim=(2, 3, 4), keepdim=True) * mean_depth / inv_depths
+
+
 def synthesize_targets(
     sources: Tensor, depths: Tensor, K: Tensor, T: Tensor, padding: str = "zeros"
 ) -> Tensor:
@@ -161,6 +184,7 @@ def depth_loss(
     max_depth: float = 100.0,
     padding: str = "zeros",
     automask: bool = True,
+    depth_scale: float = 0.0,
 ) -> dict:
     """Torch mirror of :func:`minidepthcl.reference.objective.depth_loss` (Supplementary eq. depth_loss).
 
@@ -179,6 +203,7 @@ def depth_loss(
         padding: ``"zeros"`` or ``"border"``.
         automask: use the unwarped sources as identity candidates (their errors are computed once, without a
             graph: they carry no gradient, as the reference says of masked pixels).
+        depth_scale: 0: warp with the predicted depth; ``d > 0``: with :func:`normalise_depth_scale`.
 
     Returns:
         dict as the reference's, with 0-dim tensors (``"loss"`` carries the gradient) instead of floats:
@@ -188,6 +213,7 @@ def depth_loss(
     check_unit_interval("rho", rho)
     check_nonnegative("smoothness_weight", smoothness_weight)
     check_bool("automask", automask)
+    check_nonnegative("depth_scale", depth_scale)
     check_float("target", target)
     dims = check_shape("target", target, ("B", "C", "H", "W"))
     check_shape("sources", sources, ("B", "S", "C", "H", "W"), dims)
@@ -196,6 +222,8 @@ def depth_loss(
     S, H, W = dims["S"], dims["H"], dims["W"]
 
     inv_depths, depths = upsampled_depths(disps, H, W, min_depth, max_depth)
+    if depth_scale > 0:
+        depths = normalise_depth_scale(inv_depths, depth_scale)
     warped = synthesize_targets(sources, depths, K, T, padding)
     n = warped.shape[0]
     if debug_enabled():  # the reference's per-scale loop, with every check of min_reprojection / smoothness

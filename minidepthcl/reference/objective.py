@@ -21,6 +21,7 @@ from minidepthcl.reference._checks import (
     check_generator,
     check_nonnegative,
     check_padding,
+    check_positive,
     check_positive_int,
     check_real,
     check_shape,
@@ -81,6 +82,39 @@ def upsampled_depths(
     return np.stack([inv for inv, _ in pairs]), np.stack([depth for _, depth in pairs])
 
 
+def normalise_depth_scale(inv_depths: np.ndarray, mean_depth: float) -> np.ndarray:
+    """Scale-normalised depth: rescale each depth map so that its mean inverse depth is ``1 / mean_depth``.
+
+    Not in the paper: a lever of the learnability benchmark (README "Learnability"), ``train.depth_scale``.
+    Monocular self-supervision fixes depth and translation only up to one scale per image; normalising each
+    map before warping removes that degree of freedom from the depth network (the pose network's translation
+    carries the scale alone). Each map ``inv_depths[i, b]`` (all its pixels, one scale of one image) is
+    divided by its own mean and by ``mean_depth``; depth is the reciprocal. The smoothness term is unaffected:
+    :func:`smoothness_loss` already divides the inverse depth by its mean.
+
+    Args:
+        inv_depths: ``(n_scales, B, 1, H, W)`` inverse depths > 0 (from :func:`upsampled_depths`).
+        mean_depth: ``d > 0``: the harmonic mean depth of every normalised map, in metres.
+
+    Returns:
+        ``(n_scales, B, 1, H, W)`` float64 depths whose inverse has mean ``1 / mean_depth`` in every map.
+
+    >>> inv = np.array([1.0, 3.0, 0.5, 0.5]).reshape(2, 1, 1, 1, 2)  # two scales, mean inverse 2 and 0.5
+    >>> normalise_depth_scale(inv, 4.0)[:, 0, 0, 0].tolist()  # both maps now average 1/4 in inverse depth
+    [[8.0, 2.6666666666666665], [4.0, 4.0]]
+    """
+    check_real("mean_depth", mean_depth)
+    if not mean_depth > 0:
+        raise ValueError(f"mean_depth: expected a depth > 0 in metres, got {mean_depth!r}")
+    check_float("inv_depths", inv_depths)
+    check_shape("inv_depths", inv_depths, ("n_scales", "B", 1, "H", "W"))
+    inv_depths = np.asarray(inv_depths, dtype=np.float64)
+    check_finite("inv_depths", bool(np.isfinite(inv_depths).all()))
+    check_positive("inv_depths", bool((inv_depths > 0).all()), "inverse depth")
+    mean = inv_depths.mean(axis=(2, 3, 4), keepdims=True)
+    return mean * mean_depth / inv_depths
+
+
 def synthesize_targets(
     sources: np.ndarray, depths: np.ndarray, K: np.ndarray, T: np.ndarray, padding: str = "zeros"
 ) -> np.ndarray:
@@ -130,6 +164,7 @@ def depth_loss(
     max_depth: float = 100.0,
     padding: str = "zeros",
     automask: bool = True,
+    depth_scale: float = 0.0,
 ) -> dict:
     """Unsupervised depth loss ``L_depth`` of one batch, Supplementary eq. depth_loss.
 
@@ -156,12 +191,15 @@ def depth_loss(
         max_depth: depth at sigmoid 0.
         padding: ``"zeros"`` or ``"border"`` (view synthesis).
         automask: use the unwarped sources as identity candidates (monodepth2's automasking).
+        depth_scale: 0 (the paper): warp with the predicted depth; ``d > 0``: warp with
+            :func:`normalise_depth_scale` ``(inv_depths, d)`` instead (scale-normalised depth; not in the
+            paper).
 
     Returns:
         dict with ``"loss"``, ``"photometric"`` (scale mean of ``mean(P_i)``), ``"smoothness"`` (scale mean of
         the weighted smoothness terms), all Python floats; ``"warped"`` ``(n_scales, B, S, C, H, W)``;
         ``"loss_maps"`` ``(n_scales, B, 1, H, W)``; ``"automasks"`` ``(n_scales, B, 1, H, W)`` bool;
-        ``"depths"`` ``(n_scales, B, 1, H, W)``.
+        ``"depths"`` ``(n_scales, B, 1, H, W)`` (the depths that warped the sources).
 
     >>> image = np.full((1, 3, 2, 4), 0.5)  # a static scene, sources == target
     >>> ramp = np.array([0.0, 1 / 3, 2 / 3, 1.0]).reshape(1, 1, 1, 4).repeat(2, axis=2)
@@ -176,6 +214,7 @@ def depth_loss(
     check_unit_interval("rho", rho)
     check_nonnegative("smoothness_weight", smoothness_weight)
     check_bool("automask", automask)
+    check_nonnegative("depth_scale", depth_scale)
     check_float("target", target)
     dims = check_shape("target", target, ("B", "C", "H", "W"))
     check_shape("sources", sources, ("B", "S", "C", "H", "W"), dims)
@@ -183,6 +222,8 @@ def depth_loss(
     check_shape("T", T, ("B", "S", 4, 4), dims)
 
     inv_depths, depths = upsampled_depths(disps, dims["H"], dims["W"], min_depth, max_depth)
+    if depth_scale > 0:
+        depths = normalise_depth_scale(inv_depths, depth_scale)
     warped = synthesize_targets(sources, depths, K, T, padding)
     loss_maps, automasks, photometric, smoothness = [], [], [], []
     for i in range(len(depths)):

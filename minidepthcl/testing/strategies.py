@@ -58,6 +58,7 @@ __all__ = [
     "images",
     "intrinsics",
     "min_reprojection_inputs",
+    "normalise_depth_scale_inputs",
     "photometric_error_inputs",
     "pixel_coordinates",
     "pixel_grid_inputs",
@@ -484,6 +485,15 @@ def upsampled_depths_inputs(draw: st.DrawFn) -> dict[str, Any]:
 
 
 @st.composite
+def normalise_depth_scale_inputs(draw: st.DrawFn) -> dict[str, Any]:
+    """Inputs of ``objective.normalise_depth_scale``: ``(n_scales, B, 1, H, W)`` inverse depths, a depth."""
+    B, H, W = draw(shapes())
+    n = draw(st.integers(1, 4))
+    inv = 1.0 / draw(depth_maps(n * B, H, W)).reshape(n, B, 1, H, W)
+    return {"inv_depths": inv, "mean_depth": draw(st.floats(0.1, 50.0, **_FINITE))}
+
+
+@st.composite
 def synthesize_targets_inputs(
     draw: st.DrawFn, max_angle: float = 0.3, max_translation: float = 3.0
 ) -> dict[str, Any]:
@@ -523,6 +533,7 @@ def depth_loss_inputs(
         "max_depth": hi,
         "padding": draw(_padding()),
         "automask": draw(st.booleans()),
+        "depth_scale": draw(st.sampled_from([0.0, 0.0, 3.0])),
     }
 
 
@@ -677,6 +688,7 @@ INPUTS: dict[str, Callable[..., st.SearchStrategy[dict[str, Any]]]] = {
     "photometric.min_reprojection": min_reprojection_inputs,
     "smoothness.smoothness_loss": smoothness_loss_inputs,
     "objective.upsampled_depths": upsampled_depths_inputs,
+    "objective.normalise_depth_scale": normalise_depth_scale_inputs,
     "objective.synthesize_targets": synthesize_targets_inputs,
     "objective.depth_loss": depth_loss_inputs,
     "objective.stc_map": stc_map_inputs,

@@ -194,6 +194,22 @@ CASES = [
         ValueError,
         "min_depth",
     ),
+    ("normalise scale", lambda: objective.normalise_depth_scale(DEPTH[None], 0.0), ValueError, "mean_depth"),
+    ("normalise NaN scale", lambda: objective.normalise_depth_scale(DEPTH[None], np.nan), ValueError, "mean"),
+    ("normalise shape", lambda: objective.normalise_depth_scale(DEPTH, 3.0), ValueError, "inv_depths"),
+    (
+        "normalise non-positive",
+        lambda: objective.normalise_depth_scale(0 * DEPTH[None], 3.0),
+        ValueError,
+        "inv_depths: must be strictly positive",
+    ),
+    ("normalise NaN", lambda: objective.normalise_depth_scale(with_nan(DEPTH)[None], 3.0), ValueError, "inv"),
+    (
+        "depth_loss depth_scale",
+        lambda: objective.depth_loss(IMG, SRC, DISPS, K, T2, depth_scale=-1.0),
+        ValueError,
+        "depth_scale",
+    ),
     ("synthesize T", lambda: objective.synthesize_targets(SRC, DEPTH[None], K, T1), ValueError, "T"),
     ("synthesize depths", lambda: objective.synthesize_targets(SRC, DEPTH, K, T2), ValueError, "depths"),
     (

@@ -15,6 +15,7 @@ from minidepthcl.reference.camera import disp_to_depth
 from minidepthcl.reference.objective import (
     crop_window,
     depth_loss,
+    normalise_depth_scale,
     stc_loss,
     stc_map,
     synthesize_targets,
@@ -286,3 +287,55 @@ def test_total_loss():
     assert math.isclose(total_loss(0.5, 2.0), 0.5 + 0.1 * 2.0)
     assert total_loss(0.5, 123.0, beta=0.0) == 0.5
     assert isinstance(total_loss(np.float32(1.0), 1), float)
+
+
+def test_normalise_depth_scale_by_hand():
+    # one map, inverse depths 1 and 3 (mean 2), d = 2 m: inverse depths 1/4 and 3/4 (mean 1/2), depths 4, 4/3
+    out = normalise_depth_scale(np.array([1.0, 3.0]).reshape(1, 1, 1, 1, 2), 2.0)
+    np.testing.assert_allclose(out.ravel(), [4.0, 4.0 / 3.0], rtol=0, atol=1e-15)
+
+
+@PROPERTY
+@given(seed=seeds, d=st.floats(0.1, 50.0), scale=st.floats(1e-3, 1e3))
+def test_normalise_depth_scale_fixes_every_maps_mean_and_forgets_its_scale(seed, d, scale):
+    rng = np.random.default_rng(seed)
+    inv = np.exp(rng.uniform(-3, 2, (3, 2, 1, 4, 5)))
+    out = normalise_depth_scale(inv, d)
+    np.testing.assert_allclose((1 / out).mean(axis=(2, 3, 4)), np.full((3, 2), 1 / d), rtol=1e-12)
+    # a per-map scale of the prediction (what monocular training cannot see) does not change the result
+    per_map = scale * np.exp(rng.uniform(-2, 2, (3, 2, 1, 1, 1)))
+    np.testing.assert_allclose(normalise_depth_scale(per_map * inv, d), out, rtol=1e-12)
+    # and the depth ratios within a map are those of the prediction
+    corner = out[..., :1, :1] * inv[..., :1, :1]
+    np.testing.assert_allclose(out * inv, np.broadcast_to(corner, out.shape), rtol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_depth_loss_with_depth_scale_warps_with_the_normalised_depth(seed):
+    rng = np.random.default_rng(seed)
+    B, H, W = 2, 6, 8
+    target, sources = rng.random((B, 3, H, W)), rng.random((B, 2, 3, H, W))
+    disps = [rng.uniform(0.2, 0.8, (B, 1, H, W)), rng.uniform(0.2, 0.8, (B, 1, 3, 4))]
+    K, T = random_K(rng, B, H, W), np.stack([random_pose(rng, B), random_pose(rng, B)], axis=1)
+    out = depth_loss(target, sources, disps, K, T, depth_scale=3.0)
+    inv, _ = upsampled_depths(disps, H, W)
+    expected = normalise_depth_scale(inv, 3.0)
+    np.testing.assert_allclose(out["depths"], expected, rtol=1e-12)
+    np.testing.assert_allclose(out["warped"], synthesize_targets(sources, expected, K, T), rtol=0, atol=1e-12)
+    # the smoothness term is scale-invariant already: normalising leaves it as it was
+    plain = depth_loss(target, sources, disps, K, T)
+    assert out["smoothness"] == pytest.approx(plain["smoothness"], rel=1e-12)
+
+
+def test_depth_loss_depth_scale_is_the_identity_on_a_map_already_at_that_scale():
+    # a constant sigmoid 0.5 with the range (1, 3) m: inverse depth 1/3 + 0.5 (1 - 1/3) = 2/3, depth 1.5 m
+    rng = np.random.default_rng(5)
+    B, H, W = 1, 5, 7
+    target, sources = rng.random((B, 3, H, W)), rng.random((B, 2, 3, H, W))
+    K, T = random_K(rng, B, H, W), np.stack([random_pose(rng, B), random_pose(rng, B)], axis=1)
+    args = (target, sources, [np.full((B, 1, H, W), 0.5)], K, T)
+    plain = depth_loss(*args, min_depth=1.0, max_depth=3.0)
+    normalised = depth_loss(*args, min_depth=1.0, max_depth=3.0, depth_scale=1.5)
+    np.testing.assert_allclose(plain["depths"], 1.5, rtol=1e-14)
+    np.testing.assert_allclose(normalised["warped"], plain["warped"], rtol=0, atol=1e-12)
+    assert normalised["loss"] == pytest.approx(plain["loss"], rel=1e-12)

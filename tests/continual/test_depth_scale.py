@@ -1,0 +1,86 @@
+"""``train.depth_scale``: scale-normalised depth before warping, in the task loss and the STC loss alike."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from minidepthcl.config import build_config
+from minidepthcl.continual.step import LossSettings, _predict, compute_losses, prepare_inputs
+from minidepthcl.continual.trainer import Trainer
+from minidepthcl.errors import ConfigError
+from minidepthcl.models import DepthPoseModel
+from minidepthcl.ops import objective
+
+TASKS = ['data.tasks=["vkitti2","nyuv2"]']
+
+
+def _model() -> DepthPoseModel:
+    """A smoke model whose pose head predicts motion (zero-initialised it predicts the identity, and the
+    warp would not depend on depth at all)."""
+    torch.manual_seed(0)
+    model = DepthPoseModel.from_config(build_config("smoke", "monodepthcl", sets=TASKS).model)
+    with torch.no_grad():
+        model.pose.decoder.pose_2.bias.copy_(torch.tensor([0.05, -0.1, 0.02, 0.3, -0.2, 1.0]))
+    return model
+
+
+def test_task_loss_warps_with_the_normalised_depth(fake_tasks):
+    model = _model()
+    batch = fake_tasks[0][0].batch(np.arange(3))
+    inputs = prepare_inputs(batch, None, np.random.default_rng(1), jitter=False, flip=False)
+    losses = compute_losses(model, None, inputs, LossSettings(depth_scale=3.0), use_stc=False, rng=None)
+    disps, T, K = _predict(model, inputs.net_frames, inputs.K, None)
+    target, sources = inputs.loss_frames[:, 1], inputs.loss_frames[:, [0, 2]]
+    expected = objective.depth_loss(target, sources, disps, K, T, depth_scale=3.0)
+    torch.testing.assert_close(losses["total"], expected["loss"])
+    plain = objective.depth_loss(target, sources, disps, K, T)["loss"]
+    assert not torch.isclose(losses["total"], plain)  # the switch changes the loss: it is not ignored
+
+
+@pytest.mark.parametrize("depth_scale", [0.0, 3.0])
+def test_stc_of_identical_models_is_zero_with_or_without_normalisation(fake_tasks, depth_scale):
+    # The context model warps with the same normalisation as the working model: two identical models (both
+    # in eval mode, so that BatchNorm agrees) synthesise the same targets, and L_STC vanishes (up to the
+    # rounding of a forward pass over a batch of another size); the working model's task loss does not.
+    working = _model().eval()
+    context = copy.deepcopy(working)
+    batch = fake_tasks[0][0].batch(np.arange(2))
+    memory = {k: v for k, v in fake_tasks[0][1].batch(np.arange(2)).items() if k in ("frames", "K", "task")}
+    inputs = prepare_inputs(batch, memory, np.random.default_rng(2), jitter=False, flip=False)
+    settings = LossSettings(beta=0.1, depth_scale=depth_scale)
+    losses = compute_losses(working, context, inputs, settings, use_stc=True, rng=np.random.default_rng(3))
+    assert inputs.n_memory == 2
+    assert float(losses["stc"]) < 1e-6
+    assert float(losses["depth"]) > 0
+    if depth_scale > 0:  # a context model warping with the un-normalised depth would be far off
+        with torch.no_grad():
+            disps, T, K = _predict(context, inputs.net_frames[-2:], inputs.K[-2:], None)
+        H, W = inputs.loss_frames.shape[-2:]
+        inv, depths = objective.upsampled_depths(disps, H, W)
+        sources = inputs.loss_frames[-2:, [0, 2]]
+        plain = objective.synthesize_targets(sources, depths, K, T)
+        normalised = objective.synthesize_targets(sources, objective.normalise_depth_scale(inv, 3.0), K, T)
+        assert float(objective.stc_map(plain.flatten(0, 2), normalised.flatten(0, 2)).mean()) > 1e-3
+
+
+def test_depth_scale_config_is_checked():
+    assert build_config("smoke", "monodepthcl", sets=["train.depth_scale=3"]).train.depth_scale == 3.0
+    with pytest.raises(ConfigError, match=r"train.depth_scale: expected 0 \(off\) or a depth > 0"):
+        build_config("smoke", "nct", sets=["train.depth_scale=-1"])
+    for mode in ("pose", "translation"):
+        with pytest.raises(ConfigError, match="the ground-truth translation is metric"):
+            build_config("smoke", "nct", sets=["train.depth_scale=3", f'train.oracle_pose="{mode}"'])
+    cfg = build_config("smoke", "nct", sets=["train.depth_scale=3", 'train.oracle_pose="rotation"'])
+    assert cfg.train.oracle_pose == "rotation"
+
+
+def test_monodepthcl_trains_with_scale_normalised_depth(fake_tasks, tmp_path):
+    cfg = build_config("smoke", "monodepthcl", sets=[*TASKS, "train.depth_scale=3"])
+    trainer = Trainer(cfg, *fake_tasks, tmp_path, quiet=True)
+    trainer.run()
+    losses = trainer.results["losses"]
+    assert losses and all(np.isfinite(row["total"]) for row in losses)
