@@ -63,6 +63,7 @@ class TrainConfig:
     batch_size: int = 8
     memory_batch_size: int = 8
     lr: float = 1e-4
+    pose_lr_scale: float = 1.0  # the pose network's lr is pose_lr_scale x lr (schedule and warm-up alike)
     lr_decay_at: float = 0.75  # fraction of a task's epochs after which lr *= lr_decay (15 of 20)
     lr_decay: float = 0.1
     warmup_steps: int = 0  # linear lr warm-up at the start of every task
@@ -331,6 +332,7 @@ def validate(cfg: RunConfig) -> None:
         ("train.batch_size", cfg.train.batch_size >= 1, "an integer >= 1"),
         ("train.memory_batch_size", cfg.train.memory_batch_size >= 0, "an integer >= 0"),
         ("train.lr", cfg.train.lr > 0, "a number > 0"),
+        ("train.pose_lr_scale", cfg.train.pose_lr_scale > 0, "a number > 0"),
         ("train.lr_decay_at", 0 < cfg.train.lr_decay_at <= 1, "a fraction in (0, 1]"),
         ("train.lr_decay", 0 < cfg.train.lr_decay <= 1, "a factor in (0, 1]"),
         ("train.warmup_steps", cfg.train.warmup_steps >= 0, "an integer >= 0"),

@@ -171,7 +171,14 @@ class Trainer:
 
     def _new_optimizer(self) -> torch.optim.Optimizer:
         t = self.cfg.train
-        return torch.optim.Adam(self.working.parameters(), lr=t.lr, weight_decay=t.weight_decay)
+        # Two groups: the depth network at train.lr, the pose network at pose_lr_scale x train.lr ("scale" is
+        # read by the step's lr schedule).
+        pose = list(self.working.pose.parameters())
+        groups = [
+            {"params": list(self.working.depth.parameters()), "scale": 1.0},
+            {"params": pose, "scale": t.pose_lr_scale},
+        ]
+        return torch.optim.Adam(groups, lr=t.lr, weight_decay=t.weight_decay)
 
     def learning_rate(self, epoch: int, step_in_task: int) -> float:
         """lr at a point of a task: reset at the task start, linear warm-up, x lr_decay after lr_decay_at."""
@@ -285,7 +292,7 @@ class Trainer:
         )
         self.working.train()
         for group in self.optimizer.param_groups:
-            group["lr"] = lr
+            group["lr"] = lr * group["scale"]
         losses = compute_losses(
             self.net, self.context, inputs, self.loss_settings, use_stc, self._rng(CROP, n), self.autocast
         )

@@ -1,4 +1,5 @@
-"""``train.depth_scale``: scale-normalised depth before warping, in the task loss and the STC loss alike."""
+"""Two levers of the learnability benchmark: ``train.depth_scale`` (scale-normalised depth before warping, in
+the task loss and the STC loss alike) and ``train.pose_lr_scale`` (the pose network's learning rate)."""
 
 from __future__ import annotations
 
@@ -84,3 +85,28 @@ def test_monodepthcl_trains_with_scale_normalised_depth(fake_tasks, tmp_path):
     trainer.run()
     losses = trainer.results["losses"]
     assert losses and all(np.isfinite(row["total"]) for row in losses)
+
+
+@pytest.mark.parametrize("scale", [1.0, 3.0])
+def test_pose_network_learns_at_pose_lr_scale_times_the_lr(fake_tasks, tmp_path, monkeypatch, scale):
+    cfg = build_config("smoke", "nct", sets=[*TASKS, f"train.pose_lr_scale={scale}"])
+    trainer = Trainer(cfg, *fake_tasks, tmp_path, quiet=True)
+    groups = trainer.optimizer.param_groups
+    # every parameter of the working model in exactly one group: the depth network's, then the pose network's
+    ids = [id(p) for g in groups for p in g["params"]]
+    assert sorted(ids) == sorted(id(p) for p in trainer.working.parameters()) and len(set(ids)) == len(ids)
+    assert {id(p) for p in groups[1]["params"]} == {id(p) for p in trainer.working.pose.parameters()}
+    seen = []  # (depth lr, pose lr) of every Adam step
+    adam_step = torch.optim.Adam.step
+
+    def recording_step(opt, *args, **kwargs):
+        seen.append([g["lr"] for g in opt.param_groups])
+        return adam_step(opt, *args, **kwargs)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", recording_step)
+    trainer.run()
+    assert len(seen) == sum(row["steps"] for row in trainer.results["losses"]) > 0
+    assert all(depth > 0 and pose == pytest.approx(scale * depth, rel=1e-15) for depth, pose in seen)
+    assert len({depth for depth, _ in seen}) > 1  # the schedule (warm-up, decay) applies to both groups
+    with pytest.raises(ConfigError, match=r"train.pose_lr_scale: expected a number > 0"):
+        build_config("smoke", "nct", sets=["train.pose_lr_scale=0"])
