@@ -148,15 +148,17 @@ def test_rotation_gradient_at_zero_is_finite_and_exact() -> None:
         assert torch.isfinite(w.grad).all() and torch.isfinite(t.grad).all()
 
 
-def test_depth_loss_wrt_disparities() -> None:
+@pytest.mark.parametrize("depth_scale", [0.0, 3.0])  # with and without scale-normalised depth
+def test_depth_loss_wrt_disparities(depth_scale: float) -> None:
     _, w, t = _camera_case(seed=17)
     T = torch.stack([rcam_pose(w, t), rcam_pose(-w, -t)], dim=1)
     target = _rand(B, 3, H, W, seed=18).detach()
     sources = _rand(B, 2, 3, H, W, seed=19).detach()
     disps = (_rand(B, 1, H, W, seed=20, low=0.2, high=0.8), _rand(B, 1, 3, 3, seed=21, low=0.2, high=0.8))
+    kwargs = {"smoothness_weight": 0.1, "depth_scale": depth_scale}
 
     def f(d0, d1):
-        return ops.objective.depth_loss(target, sources, [d0, d1], _K(), T, smoothness_weight=0.1)["loss"]
+        return ops.objective.depth_loss(target, sources, [d0, d1], _K(), T, **kwargs)["loss"]
 
     assert gradcheck(f, disps)
 
@@ -175,17 +177,3 @@ def test_depth_loss_at_identity_pose_has_finite_gradients() -> None:
 def test_normalise_depth_scale() -> None:
     inv = _rand(2, B, 1, H, W, seed=25, low=0.1, high=2.0)
     assert gradcheck(lambda x: ops.objective.normalise_depth_scale(x, 3.0), (inv,))
-
-
-def test_depth_loss_with_scale_normalised_depth_wrt_disparities() -> None:
-    _, w, t = _camera_case(seed=17)
-    T = torch.stack([rcam_pose(w, t), rcam_pose(-w, -t)], dim=1)
-    target = _rand(B, 3, H, W, seed=18).detach()
-    sources = _rand(B, 2, 3, H, W, seed=19).detach()
-    disps = (_rand(B, 1, H, W, seed=20, low=0.2, high=0.8), _rand(B, 1, 3, 3, seed=21, low=0.2, high=0.8))
-
-    def f(d0, d1):
-        kwargs = {"smoothness_weight": 0.1, "depth_scale": 3.0}
-        return ops.objective.depth_loss(target, sources, [d0, d1], _K(), T, **kwargs)["loss"]
-
-    assert gradcheck(f, disps)
