@@ -47,7 +47,7 @@ from data_synth.textures import Atlas, Material, macro_factor
 from minidepthcl.reference.camera import scale_intrinsics
 
 #: Bumped whenever output pixels can change; part of the cache key in manifests.
-GENERATOR_VERSION = "1.1.0"
+GENERATOR_VERSION = "1.2.0"
 
 SPLITS = ("train", "test")
 KEY = 0.2  # linear "middle grey" the first frame's log-average luminance is exposed to (x Lighting.exposure)

@@ -156,15 +156,22 @@ def plan_walk(
     )
 
 
+#: The largest fixed yaw offset (degrees) between the handheld camera's view and its walk. 0 since 1.2.0 (it
+#: was 20): a view up to 20 degrees off the walk gave the translation a lateral heading of 12 degrees' spread
+#: in the camera frame, which the tiny pose network resolved poorly, and depth learned against a wrong
+#: heading fits that heading, not the room (README "Why nyuv2 missed 0.6 x constant": nyuv2 abs_rel 0.253 ->
+#: 0.231 alone on seed 0). The draw is kept so that the rooms and walks stay those of 1.1.
+VIEW_OFFSET = 0.0
+
+
 def handheld(plan: WalkPlan, frames: int, rng: np.random.Generator, height: float) -> np.ndarray:
-    """Poses ``(T, 4, 4)`` of a handheld camera walking ``plan``: it looks roughly where it walks (a fixed
-    offset of up to 20 degrees, so that the motion is forward or diagonal in the camera frame), with a slow
-    yaw sway of 5-12 degrees (periods of 70-130 frames: ~0.2-0.6 deg/frame), a slight downward pitch, small
-    roll, a walking bob and frame-to-frame shake."""
+    """Poses ``(T, 4, 4)`` of a handheld camera walking ``plan``: it looks where it walks, up to a fixed
+    offset of at most ``VIEW_OFFSET`` degrees, with a slow yaw sway of 5-12 degrees (periods of 70-130 frames:
+    ~0.2-0.6 deg/frame), a slight downward pitch, small roll, a walking bob and frame-to-frame shake."""
     t = np.arange(frames)
     s = t * plan.speed
     xz = plan.centre(s)
-    offset = rng.uniform(-np.radians(20), np.radians(20))
+    offset = rng.uniform(-np.radians(VIEW_OFFSET), np.radians(VIEW_OFFSET))
     offset = np.clip(plan.heading + offset, -np.radians(35), np.radians(35)) - plan.heading
     yaw = plan.heading + offset
     yaw = yaw + np.radians(rng.uniform(5, 12)) * np.sin(

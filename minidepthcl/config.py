@@ -167,10 +167,12 @@ METHODS: dict[str, MethodConfig] = {
 
 def _preset_tiny() -> dict[str, Any]:
     # The recipe of benchmarks/learnability.py (README "Learnability"; the model side in models/presets.py):
-    # lr 3e-4 with a 50-step warm-up shortens the inverted-depth phases seen at 1e-4.
+    # lr 3e-4 with a 50-step warm-up shortens the inverted-depth phases seen at 1e-4. Scale-normalised depth
+    # (harmonic mean 3 m), with data_synth 1.2: nyuv2 alone 0.210 / 0.216 / 0.209 on seeds 0 / 1 / 2 against
+    # its bar of 0.218 (README "Why nyuv2 missed 0.6 x constant").
     return {
         "data": {"n_train_sequences": 12, "n_test_sequences": 4, "frames": 30},
-        "train": {"epochs_per_task": 12, "lr": 3e-4, "warmup_steps": 50},
+        "train": {"epochs_per_task": 12, "lr": 3e-4, "warmup_steps": 50, "depth_scale": 3.0},
         "method": {"ema_horizon": 0.67},
         "checkpoint_every": 200,
     }
@@ -198,9 +200,10 @@ PRESETS = {"smoke": _preset_smoke, "tiny": _preset_tiny, "paper": _preset_paper}
 PRETRAIN: dict[str, dict[str, Any]] = {
     "smoke": {"data": {"tasks": [PRETRAIN_DOMAIN]}},
     "tiny": {
-        # 2688 steps, ~16 minutes on one core: minidepthcl/assets/playground-tiny.pt
+        # 2688 steps, ~16 minutes on one core: minidepthcl/assets/playground-tiny.pt (trained before the tiny
+        # recipe had scale-normalised depth: off here, so that the command still reproduces those weights)
         "data": {"tasks": [PRETRAIN_DOMAIN], "n_train_sequences": 64, "n_test_sequences": 4, "frames": 30},
-        "train": {"epochs_per_task": 12},
+        "train": {"epochs_per_task": 12, "depth_scale": 0.0},
     },
     "paper": {"data": {"tasks": [PRETRAIN_DOMAIN], "n_train_sequences": 400, "frames": 32}},
 }

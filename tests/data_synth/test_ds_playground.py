@@ -229,20 +229,21 @@ def test_dataset_manifest_and_cli(tmp_path):
 # ------------------------------------------------------------------ the CUDE domains' outputs are unchanged
 
 #: sha256 over every array of ``render_sequence(domain, 0, split, index, (24, 80), 5)`` (name, dtype, shape,
-#: bytes, in ``io.KEYS`` order), recorded from generator 1.1.0 (commit a1b8f03) before the playground domain
-#: was added. Regenerate with ``python tests/data_synth/test_ds_playground.py`` only for a deliberate change
-#: of the CUDE domains (and bump GENERATOR_VERSION then).
+#: bytes, in ``io.KEYS`` order), recorded from generator 1.2.0 (the arrays of every domain but nyuv2 are
+#: those of 1.1.0, commit a1b8f03, from before the playground domain was added; the version is in ``meta``).
+#: Regenerate with ``python tests/data_synth/test_ds_playground.py`` only for a deliberate change of the CUDE
+#: domains (and bump GENERATOR_VERSION then).
 CUDE_DIGESTS = {
-    "vkitti2/test/0": "32a4316ee3e9722c6e50631965f93b25048bb7910a14404f2b4d58f9844e9196",
-    "vkitti2/train/3": "1d066a0f5e45e324cc4ab4f9f3ae9d8ee98c6bd4f5786e62a7b87d1fd6da5a23",
-    "kitti/test/0": "6c4271c94c9060bb20e192b28f87cd0689ba28342809c75903c1744d9c1e11e2",
-    "kitti/train/3": "28113d03d88c386847f21c89579df458a21cb97a144c17be4b78af564f91c2c4",
-    "nyuv2/test/0": "3f1c63ae97a7c2e95522feb4fdb0ccf50798d4ebc097433cb4103fe82b2eb179",
-    "nyuv2/train/3": "7094521d5a092c2c76111f16eb114e59f18df3102d7c4e946d42421614f9f209",
-    "cityscapes/test/0": "69eb5011337ffa2ea9584a62496d531deb3b93af24e85447f86741986b35521b",
-    "cityscapes/train/3": "711e16f6983c99b006a1bd69c2d0507adee64fc1c89adff1efff57f064428b02",
-    "ddad/test/0": "7337547f556874df1400dd84836dfd25bc01e38b6a6f3318a49e5430cc29bebd",
-    "ddad/train/3": "8d8ca620c52b067e2dbea538c1ba9b1fd7f62bb5c35c850e46660d867e0ba3db",
+    "vkitti2/test/0": "7f2b9ce5910aed80c54873da6b7324a9fbc901199aa80e059eb887ee057faa04",
+    "vkitti2/train/3": "265ac9b56e333303efe794a267e16d9d6caf05bf1418d5c574e1158a890e3923",
+    "kitti/test/0": "29ab8035c66945c37557f04b2ce0f918c133e0f1f603f3d5c7c4d760d272f58a",
+    "kitti/train/3": "740ef36815abc0673a3a77ecf7b871e61c202762cfd7fa3c2d65a3e3c4acc687",
+    "nyuv2/test/0": "c093f34c153e350a3602af4ef97217ed46be39b00a5fcc04b33d2f2c17bfe3f6",
+    "nyuv2/train/3": "5eccd32907400d8207e5c94edd51dba6a3bffda7959aa5f04d5a5d732781ccf7",
+    "cityscapes/test/0": "5620a7e72d40003d5ab2eeb1b170873336d7977b1bb40b7f051cec6db5584ed3",
+    "cityscapes/train/3": "d06d6cb6a32a09af67e98a708fac246f9e09d3e591f99f4e3bd0940dc5a33fd5",
+    "ddad/test/0": "a0d8b998eec53fa87eb15f4ce708d6f26d5c708e5b8fb50f1e9be227254ed650",
+    "ddad/train/3": "98ce05816a7d367f9144a9d54cb1e3fc5efd72c64ea4ae9887fa2d4f7b03e101",
 }
 #: Where the digests were recorded: float32 transcendental functions (np.exp, np.sin, ...) and OpenCV's blur
 #: may round differently with other NumPy / OpenCV builds or SIMD paths, so elsewhere the test is skipped.
