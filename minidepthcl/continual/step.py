@@ -165,11 +165,10 @@ def compute_losses(
         H, W = loss_frames.shape[-2:]
         with torch.no_grad():
             cm_disps, cm_T, cm_K = _predict(context, frames[-m:], inputs.K[-m:], autocast)
-            cm_inv, cm_depths = objective.upsampled_depths(
-                cm_disps, H, W, settings.min_depth, settings.max_depth
+            # the context model's depths are made as the working model's in depth_loss: one code path
+            _, cm_depths = objective.warp_depths(
+                cm_disps, H, W, settings.min_depth, settings.max_depth, settings.depth_scale
             )
-            if settings.depth_scale > 0:  # the context model warps as the working model does
-                cm_depths = objective.normalise_depth_scale(cm_inv, settings.depth_scale)
             synth_context = objective.synthesize_targets(
                 loss_frames[-m:, [0, 2]], cm_depths, cm_K, cm_T, padding=settings.padding
             )  # (n_scales, M, S, 3, H, W)

@@ -59,6 +59,7 @@ __all__ = [
     "synthesize_targets",
     "total_loss",
     "upsampled_depths",
+    "warp_depths",
 ]
 
 
@@ -132,6 +133,38 @@ def normalise_depth_scale(inv_depths: Tensor, mean_depth: float) -> Tensor:
     return inv_depths.mean(dim=(2, 3, 4), keepdim=True) * mean_depth / inv_depths
 
 
+def warp_depths(
+    disps: Sequence[Tensor],
+    height: int,
+    width: int,
+    min_depth: float = 0.1,
+    max_depth: float = 100.0,
+    depth_scale: float = 0.0,
+) -> tuple[Tensor, Tensor]:
+    """Torch mirror of :func:`minidepthcl.reference.objective.warp_depths` (differentiable).
+
+    The one code path of every warp: :func:`depth_loss` (the working model) and the context model's STC
+    targets (``continual/step.py``).
+
+    Args:
+        disps: ``n_scales`` sigmoid outputs ``(B, 1, h_i, w_i)`` in [0, 1], finest first.
+        height: input height H.
+        width: input width W.
+        min_depth: depth at sigmoid 1.
+        max_depth: depth at sigmoid 0.
+        depth_scale: 0: the predicted depth; ``d > 0``: :func:`normalise_depth_scale` ``(inv_depths, d)``.
+
+    Returns:
+        ``(inv_depths, depths)``, both ``(n_scales, B, 1, H, W)``: the upsampled inverse depth and the
+        depths view synthesis uses.
+    """
+    check_nonnegative("depth_scale", depth_scale)
+    inv_depths, depths = upsampled_depths(disps, height, width, min_depth, max_depth)
+    if depth_scale > 0:
+        depths = normalise_depth_scale(inv_depths, depth_scale)
+    return inv_depths, depths
+
+
 def synthesize_targets(
     sources: Tensor, depths: Tensor, K: Tensor, T: Tensor, padding: str = "zeros"
 ) -> Tensor:
@@ -203,7 +236,8 @@ def depth_loss(
         padding: ``"zeros"`` or ``"border"``.
         automask: use the unwarped sources as identity candidates (their errors are computed once, without a
             graph: they carry no gradient, as the reference says of masked pixels).
-        depth_scale: 0: warp with the predicted depth; ``d > 0``: with :func:`normalise_depth_scale`.
+        depth_scale: 0: warp with the predicted depth; ``d > 0``: with :func:`normalise_depth_scale` (both
+            through :func:`warp_depths`).
 
     Returns:
         dict as the reference's, with 0-dim tensors (``"loss"`` carries the gradient) instead of floats:
@@ -221,9 +255,7 @@ def depth_loss(
     check_shape("T", T, ("B", "S", 4, 4), dims)
     S, H, W = dims["S"], dims["H"], dims["W"]
 
-    inv_depths, depths = upsampled_depths(disps, H, W, min_depth, max_depth)
-    if depth_scale > 0:
-        depths = normalise_depth_scale(inv_depths, depth_scale)
+    inv_depths, depths = warp_depths(disps, H, W, min_depth, max_depth, depth_scale)
     warped = synthesize_targets(sources, depths, K, T, padding)
     n = warped.shape[0]
     if debug_enabled():  # the reference's per-scale loop, with every check of min_reprojection / smoothness

@@ -115,6 +115,45 @@ def normalise_depth_scale(inv_depths: np.ndarray, mean_depth: float) -> np.ndarr
     return mean * mean_depth / inv_depths
 
 
+def warp_depths(
+    disps: Sequence[np.ndarray],
+    height: int,
+    width: int,
+    min_depth: float = 0.1,
+    max_depth: float = 100.0,
+    depth_scale: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The depths that warp the sources, and the inverse depths that smoothness regularises.
+
+    One code path for every warp of a training step: the working model's in :func:`depth_loss` and the
+    context model's in the STC term (``continual/step.py``), so that the two synthesise their targets from
+    depths made the same way. :func:`upsampled_depths`, then, when ``depth_scale > 0``,
+    :func:`normalise_depth_scale` (scale-normalised depth; not in the paper, ``train.depth_scale``).
+
+    Args:
+        disps: ``n_scales`` sigmoid outputs ``(B, 1, h_i, w_i)`` in [0, 1], finest first.
+        height: input height H.
+        width: input width W.
+        min_depth: depth at sigmoid 1.
+        max_depth: depth at sigmoid 0.
+        depth_scale: 0 (the paper): the predicted depth; ``d > 0``: depths of harmonic mean ``d`` per map.
+
+    Returns:
+        ``(inv_depths, depths)``, both ``(n_scales, B, 1, H, W)`` float64: the upsampled inverse depth of
+        :func:`upsampled_depths` (never normalised) and the depths view synthesis uses.
+
+    >>> disps = [np.array([0.0, 1.0]).reshape(1, 1, 1, 2)]  # 100 m and 0.1 m
+    >>> inv, depth = warp_depths(disps, 1, 2, depth_scale=2.0)  # inverse depths 0.01 and 10, mean 5.005
+    >>> np.round(depth[0, 0, 0, 0], 6).tolist(), np.round(inv[0, 0, 0, 0], 6).tolist()
+    ([1001.0, 1.001], [0.01, 10.0])
+    """
+    check_nonnegative("depth_scale", depth_scale)
+    inv_depths, depths = upsampled_depths(disps, height, width, min_depth, max_depth)
+    if depth_scale > 0:
+        depths = normalise_depth_scale(inv_depths, depth_scale)
+    return inv_depths, depths
+
+
 def synthesize_targets(
     sources: np.ndarray, depths: np.ndarray, K: np.ndarray, T: np.ndarray, padding: str = "zeros"
 ) -> np.ndarray:
@@ -193,7 +232,7 @@ def depth_loss(
         automask: use the unwarped sources as identity candidates (monodepth2's automasking).
         depth_scale: 0 (the paper): warp with the predicted depth; ``d > 0``: warp with
             :func:`normalise_depth_scale` ``(inv_depths, d)`` instead (scale-normalised depth; not in the
-            paper).
+            paper). Both through :func:`warp_depths`.
 
     Returns:
         dict with ``"loss"``, ``"photometric"`` (scale mean of ``mean(P_i)``), ``"smoothness"`` (scale mean of
@@ -221,9 +260,7 @@ def depth_loss(
     check_shape("K", K, ("B", 3, 3), dims)
     check_shape("T", T, ("B", "S", 4, 4), dims)
 
-    inv_depths, depths = upsampled_depths(disps, dims["H"], dims["W"], min_depth, max_depth)
-    if depth_scale > 0:
-        depths = normalise_depth_scale(inv_depths, depth_scale)
+    inv_depths, depths = warp_depths(disps, dims["H"], dims["W"], min_depth, max_depth, depth_scale)
     warped = synthesize_targets(sources, depths, K, T, padding)
     loss_maps, automasks, photometric, smoothness = [], [], [], []
     for i in range(len(depths)):

@@ -83,6 +83,7 @@ __all__ = [
     "upsampled_depths_inputs",
     "valid_mask_inputs",
     "view_synthesis_inputs",
+    "warp_depths_inputs",
 ]
 
 _SEED = st.integers(0, 2**32 - 1)
@@ -494,6 +495,13 @@ def normalise_depth_scale_inputs(draw: st.DrawFn) -> dict[str, Any]:
 
 
 @st.composite
+def warp_depths_inputs(draw: st.DrawFn) -> dict[str, Any]:
+    """Inputs of ``objective.warp_depths``: those of ``upsampled_depths`` and a ``depth_scale`` (0: off)."""
+    kwargs = draw(upsampled_depths_inputs())
+    return {**kwargs, "depth_scale": draw(st.sampled_from([0.0, 0.5, 3.0, 20.0]))}
+
+
+@st.composite
 def synthesize_targets_inputs(
     draw: st.DrawFn, max_angle: float = 0.3, max_translation: float = 3.0
 ) -> dict[str, Any]:
@@ -689,6 +697,7 @@ INPUTS: dict[str, Callable[..., st.SearchStrategy[dict[str, Any]]]] = {
     "smoothness.smoothness_loss": smoothness_loss_inputs,
     "objective.upsampled_depths": upsampled_depths_inputs,
     "objective.normalise_depth_scale": normalise_depth_scale_inputs,
+    "objective.warp_depths": warp_depths_inputs,
     "objective.synthesize_targets": synthesize_targets_inputs,
     "objective.depth_loss": depth_loss_inputs,
     "objective.stc_map": stc_map_inputs,

@@ -68,6 +68,29 @@ def test_stc_of_identical_models_is_zero_with_or_without_normalisation(fake_task
         assert float(objective.stc_map(plain.flatten(0, 2), normalised.flatten(0, 2)).mean()) > 1e-3
 
 
+@pytest.mark.parametrize("depth_scale", [0.0, 3.0])
+def test_working_and_context_warps_share_one_code_path(fake_tasks, monkeypatch, depth_scale):
+    # Both warps of an STC step make their depths with objective.warp_depths, with the run's settings: the
+    # working model's (inside depth_loss, the whole batch) and the context model's (the memory rows).
+    calls = []
+    warp_depths = objective.warp_depths
+
+    def recording(disps, height, width, min_depth, max_depth, depth_scale):
+        calls.append((disps[0].shape[0], height, width, min_depth, max_depth, depth_scale))
+        return warp_depths(disps, height, width, min_depth, max_depth, depth_scale)
+
+    monkeypatch.setattr(objective, "warp_depths", recording)
+    working = _model()
+    batch = fake_tasks[0][0].batch(np.arange(2))
+    memory = {k: v for k, v in fake_tasks[0][1].batch(np.arange(2)).items() if k in ("frames", "K", "task")}
+    inputs = prepare_inputs(batch, memory, np.random.default_rng(2), jitter=False, flip=False)
+    settings = LossSettings(beta=0.1, depth_scale=depth_scale, min_depth=0.2, max_depth=80.0)
+    context = copy.deepcopy(working).eval()
+    compute_losses(working, context, inputs, settings, use_stc=True, rng=np.random.default_rng(3))
+    H, W = inputs.loss_frames.shape[-2:]
+    assert calls == [(4, H, W, 0.2, 80.0, depth_scale), (2, H, W, 0.2, 80.0, depth_scale)]
+
+
 def test_depth_scale_config_is_checked():
     assert build_config("smoke", "monodepthcl", sets=["train.depth_scale=3"]).train.depth_scale == 3.0
     with pytest.raises(ConfigError, match=r"train.depth_scale: expected 0 \(off\) or a depth > 0"):

@@ -177,3 +177,12 @@ def test_depth_loss_at_identity_pose_has_finite_gradients() -> None:
 def test_normalise_depth_scale() -> None:
     inv = _rand(2, B, 1, H, W, seed=25, low=0.1, high=2.0)
     assert gradcheck(lambda x: ops.objective.normalise_depth_scale(x, 3.0), (inv,))
+
+
+@pytest.mark.parametrize("depth_scale", [0.0, 3.0])
+def test_warp_depths(depth_scale: float) -> None:
+    disps = (
+        _rand(B, 1, H, W, seed=26, low=0.1, high=0.9),
+        _rand(B, 1, H // 2, W // 2, seed=27, low=0.1, high=0.9),
+    )
+    assert gradcheck(lambda a, b: ops.objective.warp_depths([a, b], H, W, depth_scale=depth_scale), disps)

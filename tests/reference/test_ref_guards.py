@@ -205,6 +205,19 @@ CASES = [
     ),
     ("normalise NaN", lambda: objective.normalise_depth_scale(with_nan(DEPTH)[None], 3.0), ValueError, "inv"),
     (
+        "warp_depths depth_scale",
+        lambda: objective.warp_depths(DISPS, 4, 5, depth_scale=-1.0),
+        ValueError,
+        "depth_scale",
+    ),
+    (
+        "warp_depths NaN scale",
+        lambda: objective.warp_depths(DISPS, 4, 5, depth_scale=np.nan),
+        TypeError,
+        "depth_scale",
+    ),
+    ("warp_depths empty", lambda: objective.warp_depths([], 4, 5, depth_scale=3.0), ValueError, "disps"),
+    (
         "depth_loss depth_scale",
         lambda: objective.depth_loss(IMG, SRC, DISPS, K, T2, depth_scale=-1.0),
         ValueError,

@@ -21,6 +21,7 @@ from minidepthcl.reference.objective import (
     synthesize_targets,
     total_loss,
     upsampled_depths,
+    warp_depths,
 )
 from minidepthcl.reference.photometric import min_reprojection, photometric_error
 from minidepthcl.reference.smoothness import smoothness_loss
@@ -339,3 +340,27 @@ def test_depth_loss_depth_scale_is_the_identity_on_a_map_already_at_that_scale()
     np.testing.assert_allclose(plain["depths"], 1.5, rtol=1e-14)
     np.testing.assert_allclose(normalised["warped"], plain["warped"], rtol=0, atol=1e-12)
     assert normalised["loss"] == pytest.approx(plain["loss"], rel=1e-12)
+
+
+@PROPERTY
+@given(seed=seeds, d=st.sampled_from([0.0, 0.5, 3.0, 20.0]))
+def test_warp_depths_is_upsampled_depths_then_normalise_when_depth_scale_is_on(seed, d):
+    rng = np.random.default_rng(seed)
+    disps = [rng.uniform(0.05, 0.95, (2, 1, 6, 8)), rng.uniform(0.05, 0.95, (2, 1, 3, 4))]
+    inv, depths = warp_depths(disps, 6, 8, 0.5, 50.0, depth_scale=d)
+    plain_inv, plain = upsampled_depths(disps, 6, 8, 0.5, 50.0)
+    np.testing.assert_array_equal(inv, plain_inv)  # the smoothness input is never normalised
+    np.testing.assert_array_equal(depths, normalise_depth_scale(plain_inv, d) if d > 0 else plain)
+
+
+def test_warp_depths_is_what_depth_loss_warps_with():
+    rng = np.random.default_rng(11)
+    B, H, W = 1, 5, 6
+    target, sources = rng.random((B, 3, H, W)), rng.random((B, 2, 3, H, W))
+    disps = [rng.uniform(0.2, 0.8, (B, 1, H, W))]
+    K, T = random_K(rng, B, H, W), np.stack([random_pose(rng, B), random_pose(rng, B)], axis=1)
+    for d in (0.0, 3.0):
+        np.testing.assert_array_equal(
+            depth_loss(target, sources, disps, K, T, depth_scale=d)["depths"],
+            warp_depths(disps, H, W, depth_scale=d)[1],
+        )
