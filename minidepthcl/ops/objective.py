@@ -147,11 +147,7 @@ def warp_depths(
     targets (``continual/step.py``).
 
     Args:
-        disps: ``n_scales`` sigmoid outputs ``(B, 1, h_i, w_i)`` in [0, 1], finest first.
-        height: input height H.
-        width: input width W.
-        min_depth: depth at sigmoid 1.
-        max_depth: depth at sigmoid 0.
+        disps, height, width, min_depth, max_depth: as :func:`upsampled_depths`.
         depth_scale: 0: the predicted depth; ``d > 0``: :func:`normalise_depth_scale` ``(inv_depths, d)``.
 
     Returns:

@@ -131,11 +131,8 @@ def warp_depths(
     :func:`normalise_depth_scale` (scale-normalised depth; not in the paper, ``train.depth_scale``).
 
     Args:
-        disps: ``n_scales`` sigmoid outputs ``(B, 1, h_i, w_i)`` in [0, 1], finest first.
-        height: input height H.
-        width: input width W.
-        min_depth: depth at sigmoid 1.
-        max_depth: depth at sigmoid 0.
+        disps, height, width, min_depth, max_depth: as :func:`upsampled_depths` (sigmoid outputs
+            ``(B, 1, h_i, w_i)``, finest first; the input size; the ``disp_to_depth`` range).
         depth_scale: 0 (the paper): the predicted depth; ``d > 0``: depths of harmonic mean ``d`` per map.
 
     Returns:
