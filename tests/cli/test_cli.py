@@ -203,7 +203,67 @@ def test_corrupt_checkpoint_and_existing_run_are_refused_without_overwriting(env
 def test_help_of_every_subcommand(capsys):
     from minidepthcl.cli import main
 
-    for sub in ("train", "reproduce", "report", "render"):
+    for sub in ("train", "reproduce", "report", "render", "pretrain"):
         with pytest.raises(SystemExit) as exit_info:
             main([sub, "--help"])
         assert exit_info.value.code == 0 and "usage: minidepthcl" in capsys.readouterr().out
+
+
+class _Stop(Exception):
+    """Raised by a patched step of a command, to look at what the command was about to do."""
+
+
+@pytest.mark.parametrize("preset", ["smoke", "tiny", "paper"])
+def test_pretrain_starts_from_random_weights(preset, monkeypatch, tmp_path):
+    # The tiny preset's model starts from the shipped playground weights, made by `pretrain --preset tiny`:
+    # starting pretraining from them would fine-tune the shipped file instead of reproducing it.
+    from minidepthcl import cli
+    from minidepthcl.config import build_config
+
+    seen = {}
+
+    def stop(cfg, quiet):
+        seen["cfg"] = cfg
+        raise _Stop
+
+    monkeypatch.setattr(cli, "ensure_data", stop)  # the first step after the config: no data, no training
+    with pytest.raises(_Stop):
+        cli.main(["pretrain", "--preset", preset, "--out", str(tmp_path / "run"), "--quiet"])
+    assert seen["cfg"].model.pretrained == "" and seen["cfg"].data.tasks == ("playground",)
+    assert build_config(preset).model.pretrained == ("playground-tiny" if preset == "tiny" else "")
+
+
+def test_pretrain_writes_reproducible_weights_that_train_starts_from(env, tmp_path):
+    import torch
+
+    from minidepthcl.models.pretrained import read_pretrained
+
+    blobs = []
+    for name in ("a", "b"):
+        out = tmp_path / name
+        run(env, "pretrain", "--preset", "smoke", "--out", str(out), "--quiet", "--threads", "1")
+        blobs.append(read_pretrained(str(out / "pretrained.pt")))
+    info = blobs[0]["info"]
+    assert info["command"].startswith("minidepthcl pretrain --preset smoke")
+    assert list(info["data"]["tasks"]) == ["playground"] and info["steps"] == 4
+    assert blobs[0]["state_dict"].keys() == blobs[1]["state_dict"].keys()
+    for key, value in blobs[0]["state_dict"].items():  # the same seed gives the same weights
+        assert torch.equal(value, blobs[1]["state_dict"][key]), key
+    weights = tmp_path / "a" / "pretrained.pt"
+    out = tmp_path / "from-pretrained"
+    run(
+        env,
+        "train",
+        "--preset",
+        "smoke",
+        "--method",
+        "nct",
+        *TASKS,
+        "--out",
+        str(out),
+        "--quiet",
+        "--set",
+        f"model.pretrained={weights}",
+    )
+    config = json.loads((out / "results.json").read_text())["config"]
+    assert config["model"]["pretrained"] == str(weights)
