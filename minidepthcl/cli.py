@@ -352,7 +352,10 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     if args.tasks:
         raise ConfigError("--tasks: pretraining always uses the playground domain (disjoint from CUDE)")
     args.tasks = None
-    cfg = _config_from_args(args, "nct", overrides=PRETRAIN[args.preset])
+    # From random weights: the tiny preset's model starts from the weights this command makes, and pretraining
+    # from them would fine-tune the shipped file instead of reproducing it (a --set can still choose a start).
+    overrides = {**PRETRAIN[args.preset], "model": {"pretrained": ""}}
+    cfg = _config_from_args(args, "nct", overrides=overrides)
     out = Path(args.out)
     check_run_dir(out, args.resume)
     root = ensure_data(cfg, args.quiet)

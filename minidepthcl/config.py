@@ -196,23 +196,17 @@ def _preset_paper() -> dict[str, Any]:
 PRESETS = {"smoke": _preset_smoke, "tiny": _preset_tiny, "paper": _preset_paper}
 
 #: ``minidepthcl pretrain``: self-supervised training on the playground domain, per preset (applied on top of
-#: the preset, before the user's --set). Its weights are the ImageNet analogue (models/pretrained.py). It
-#: starts from random weights (``model.pretrained=""``): the tiny preset's model starts from the weights this
-#: command makes, and pretraining from them would fine-tune the shipped file instead of reproducing it.
-_FROM_RANDOM_WEIGHTS = {"pretrained": ""}
+#: the preset, before the user's --set; the command also starts from random weights, ``cli.cmd_pretrain``).
+#: Its weights are the ImageNet analogue (models/pretrained.py).
 PRETRAIN: dict[str, dict[str, Any]] = {
-    "smoke": {"data": {"tasks": [PRETRAIN_DOMAIN]}, "model": _FROM_RANDOM_WEIGHTS},
+    "smoke": {"data": {"tasks": [PRETRAIN_DOMAIN]}},
     "tiny": {
         # 2688 steps, ~16 minutes on one core: minidepthcl/assets/playground-tiny.pt (trained before the tiny
         # recipe had scale-normalised depth: off here, so that the command still reproduces those weights)
         "data": {"tasks": [PRETRAIN_DOMAIN], "n_train_sequences": 64, "n_test_sequences": 4, "frames": 30},
         "train": {"epochs_per_task": 12, "depth_scale": 0.0},
-        "model": _FROM_RANDOM_WEIGHTS,
     },
-    "paper": {
-        "data": {"tasks": [PRETRAIN_DOMAIN], "n_train_sequences": 400, "frames": 32},
-        "model": _FROM_RANDOM_WEIGHTS,
-    },
+    "paper": {"data": {"tasks": [PRETRAIN_DOMAIN], "n_train_sequences": 400, "frames": 32}},
 }
 
 
