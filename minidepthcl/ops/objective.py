@@ -243,7 +243,6 @@ def depth_loss(
     check_unit_interval("rho", rho)
     check_nonnegative("smoothness_weight", smoothness_weight)
     check_bool("automask", automask)
-    check_nonnegative("depth_scale", depth_scale)
     check_float("target", target)
     dims = check_shape("target", target, ("B", "C", "H", "W"))
     check_shape("sources", sources, ("B", "S", "C", "H", "W"), dims)
