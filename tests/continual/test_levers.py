@@ -29,6 +29,13 @@ def _model() -> DepthPoseModel:
     return model
 
 
+def _stream_and_memory_inputs(fake_tasks):
+    """Two stream samples of the first task and two memory samples of the second, unaugmented."""
+    batch = fake_tasks[0][0].batch(np.arange(2))
+    memory = {k: v for k, v in fake_tasks[0][1].batch(np.arange(2)).items() if k in ("frames", "K", "task")}
+    return prepare_inputs(batch, memory, np.random.default_rng(2), jitter=False, flip=False)
+
+
 def test_task_loss_warps_with_the_normalised_depth(fake_tasks):
     model = _model()
     batch = fake_tasks[0][0].batch(np.arange(3))
@@ -49,9 +56,7 @@ def test_stc_of_identical_models_is_zero_with_or_without_normalisation(fake_task
     # rounding of a forward pass over a batch of another size); the working model's task loss does not.
     working = _model().eval()
     context = copy.deepcopy(working)
-    batch = fake_tasks[0][0].batch(np.arange(2))
-    memory = {k: v for k, v in fake_tasks[0][1].batch(np.arange(2)).items() if k in ("frames", "K", "task")}
-    inputs = prepare_inputs(batch, memory, np.random.default_rng(2), jitter=False, flip=False)
+    inputs = _stream_and_memory_inputs(fake_tasks)
     settings = LossSettings(beta=0.1, depth_scale=depth_scale)
     losses = compute_losses(working, context, inputs, settings, use_stc=True, rng=np.random.default_rng(3))
     assert inputs.n_memory == 2
@@ -81,9 +86,7 @@ def test_working_and_context_warps_share_one_code_path(fake_tasks, monkeypatch, 
 
     monkeypatch.setattr(objective, "warp_depths", recording)
     working = _model()
-    batch = fake_tasks[0][0].batch(np.arange(2))
-    memory = {k: v for k, v in fake_tasks[0][1].batch(np.arange(2)).items() if k in ("frames", "K", "task")}
-    inputs = prepare_inputs(batch, memory, np.random.default_rng(2), jitter=False, flip=False)
+    inputs = _stream_and_memory_inputs(fake_tasks)
     settings = LossSettings(beta=0.1, depth_scale=depth_scale, min_depth=0.2, max_depth=80.0)
     context = copy.deepcopy(working).eval()
     compute_losses(working, context, inputs, settings, use_stc=True, rng=np.random.default_rng(3))
