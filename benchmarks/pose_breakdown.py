@@ -15,7 +15,16 @@ A depth network trained against a pose whose heading is off learns depth that fi
 the heading figures say whether the pose network resolves where the camera moves. Pairs whose GT translation
 is under 1 mm (a parked car) are left out of every translation figure.
 
-    python benchmarks/pose_breakdown.py runs/nyuv2 --split train
+With ``--magnitude`` (needs the GT depth of the split) also the **translation magnitude against the depth the
+warp uses**: a depth map and a translation warp consistently with the scene when both carry the same scale,
+``|t_pred| = s |t_gt|`` with ``s`` the target's own depth scale, ``median(D_warp / z_gt)`` over its pixels
+(``D_warp``: the finest decoder scale through ``objective.warp_depths`` with the run's ``depth_scale``, so
+each map normalised as in training). Per pair, ``log(|t_pred| / (s |t_gt|))``: its median (a bias the
+min-reprojection can absorb) and its spread (``sd``, and the median absolute deviation: pair-to-pair
+inconsistency, which no depth map can absorb), and the least-squares slope of ``log |t_pred|`` on
+``log (s |t_gt|)`` (1 for a consistent pose network; below 1: the magnitude does not follow the motion).
+
+    python benchmarks/pose_breakdown.py runs/nyuv2 --split train [--magnitude]
 
 Writes ``pose.json`` and ``pose.md`` into ``--out`` (default: the run directory).
 """
@@ -28,10 +37,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from minidepthcl.data.tasks import TaskSource
 from minidepthcl.diagnostics import diagnostic_parser, run_diagnostic, synthetic_task_of_run
 from minidepthcl.evaluation.evaluate import pose_errors, predict_poses
 from minidepthcl.experiment import Run
 from minidepthcl.models import DepthPoseModel
+from minidepthcl.ops import objective
 
 SOURCES = ("t-1", "t+1")
 
@@ -79,6 +90,66 @@ def pair_breakdown(predicted: torch.Tensor, gt: torch.Tensor) -> dict[str, Any]:
     return row
 
 
+@torch.no_grad()
+def depth_scales(
+    model: DepthPoseModel,
+    task: TaskSource,
+    min_depth: float,
+    max_depth: float,
+    depth_scale: float,
+    batch_size: int = 16,
+) -> np.ndarray:
+    """``(N,)`` per target frame: ``median(D_warp / z_gt)`` over its pixels with GT depth (``z_gt > 0``).
+
+    ``D_warp``: the depth the warp of training uses (``objective.warp_depths``, finest scale, eval mode).
+    """
+    was = model.training
+    model.eval()
+    scales = []
+    for start in range(0, len(task), batch_size):
+        b = task.batch(np.arange(start, min(start + batch_size, len(task))))
+        images = b["frames"][:, 1].float() / 255
+        H, W = images.shape[-2:]
+        _, depths = objective.warp_depths(
+            model.forward_depth(images), H, W, min_depth, max_depth, depth_scale
+        )
+        z = b["depth"].double()
+        d = depths[0].double()
+        if d.shape[-2:] != z.shape[-2:]:
+            d = torch.nn.functional.interpolate(d, size=z.shape[-2:], mode="bilinear", align_corners=False)
+        for di, zi in zip(d, z, strict=True):
+            valid = zi > 0
+            scales.append(float(torch.median(di[valid] / zi[valid])))
+    model.train(was)
+    return np.asarray(scales)
+
+
+def magnitude_fit(predicted: torch.Tensor, gt: torch.Tensor, scales: np.ndarray) -> dict[str, float]:
+    """The magnitude figures of the module docstring for ``(N, 4, 4)`` pairs and the targets' ``scales``."""
+    e = pose_errors(predicted, gt)
+    m = e["moving"]
+    if not m.any():
+        return {}
+    expected = np.log(np.linalg.norm(e["t_gt"][m], axis=1) * scales[m])
+    got = np.log(np.maximum(np.linalg.norm(e["t_pred"][m], axis=1), 1e-12))
+    err = got - expected
+    slope = float(np.polyfit(expected, got, 1)[0]) if m.sum() > 1 and expected.std() > 0 else float("nan")
+    return {
+        "log_error_median": float(np.median(err)),
+        "log_error_sd": float(err.std()),
+        "log_error_mad": float(np.median(np.abs(err - np.median(err)))),
+        "expected_log_sd": float(expected.std()),
+        "slope": slope,
+    }
+
+
+def magnitude_breakdown(predicted: torch.Tensor, gt: torch.Tensor, scales: np.ndarray) -> dict[str, Any]:
+    """Per source and pooled :func:`magnitude_fit` of ``(N, 2, 4, 4)`` transforms and ``(N,)`` scales."""
+    rows = {name: magnitude_fit(predicted[:, k], gt[:, k], scales) for k, name in enumerate(SOURCES)}
+    rows["both"] = magnitude_fit(predicted.flatten(0, 1), gt.flatten(0, 1), np.repeat(scales, len(SOURCES)))
+    return rows
+
+
 def pose_breakdown(predicted: torch.Tensor, gt: torch.Tensor) -> dict[str, Any]:
     """Per source and pooled (``"both"``) :func:`pair_breakdown` of ``(N, 2, 4, 4)`` transforms."""
     if predicted.shape != gt.shape or predicted.shape[1:] != (len(SOURCES), 4, 4):
@@ -116,6 +187,24 @@ def to_markdown(report: dict[str, Any]) -> str:
             cells += [f"{h['gt_sd']:.1f} / {h['pred_sd']:.1f}", f"{h['slope']:.2f}", f"{h['intercept']:+.1f}"]
             cells.append(f"{h['error_mean']:+.1f} / {h['error_sd']:.1f}")
         lines.append("| " + " | ".join(cells) + " |")
+    if "magnitude" in r:
+        lines += [
+            "",
+            "Translation magnitude against the warp's depth scale s of the target: "
+            "log(|t_pred| / (s |t_gt|)) (0: consistent); slope of log |t_pred| on log (s |t_gt|) "
+            "(1: the magnitude follows the motion).",
+            "",
+            "| source | log error median | sd | MAD | sd of log (s abs t_gt) | slope |",
+            "|---|---|---|---|---|---|",
+        ]
+        for name, row in r["magnitude"].items():
+            if not row:
+                lines.append(f"| {name} |" + " -- |" * 5)
+                continue
+            lines.append(
+                f"| {name} | {row['log_error_median']:+.3f} | {row['log_error_sd']:.3f} | "
+                f"{row['log_error_mad']:.3f} | {row['expected_log_sd']:.3f} | {row['slope']:.2f} |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -123,17 +212,25 @@ def main(argv: list[str] | None = None) -> int:
     p = diagnostic_parser(__doc__)
     p.add_argument("--task", help="the synthetic task (default: the run's last)")
     p.add_argument("--split", choices=("train", "test"), default="train")
+    p.add_argument(
+        "--magnitude", action="store_true", help="also the translation magnitude (module docstring)"
+    )
     args = p.parse_args(argv)
 
     def build(run: Run, model: DepthPoseModel) -> dict[str, Any]:
-        task = synthetic_task_of_run(run, args.task, args.split, args.data_root)
+        task = synthetic_task_of_run(run, args.task, args.split, args.data_root, with_depth=args.magnitude)
         predicted, gt = predict_poses(model, task)
-        return {
+        report = {
             "task": task.name,
             "split": args.split,
             "triplets": len(task),
             "sources": pose_breakdown(predicted, gt),
         }
+        if args.magnitude:
+            t = run.config.train
+            scales = depth_scales(model, task, t.min_depth, t.max_depth, t.depth_scale)
+            report["magnitude"] = magnitude_breakdown(predicted, gt, scales)
+        return report
 
     return run_diagnostic(args, "pose", build, to_markdown)
 

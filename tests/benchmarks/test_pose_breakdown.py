@@ -92,6 +92,37 @@ def test_a_shrunk_heading_fits_its_slope():
     assert math.isnan(row["vertical"]["slope"])  # no vertical spread in the GT: nothing to fit
 
 
+def test_magnitude_consistent_with_the_depth_scale_has_no_error():
+    """|t_pred| = s |t_gt| pair by pair (s: each target's depth scale): log error 0, slope 1."""
+    speeds = np.array([0.10, 0.14, 0.20, 0.12])
+    scales = np.array([2.0, 0.5, 1.0, 3.0])
+    gt = torch.cat([_walk([5.0], speed=v) for v in speeds])
+    pred = torch.cat([_walk([5.0], speed=v * s) for v, s in zip(speeds, scales, strict=True)])
+    r = pb.magnitude_breakdown(pred, gt, scales)
+    for name in ("t-1", "t+1", "both"):
+        assert r[name]["log_error_median"] == pytest.approx(0.0, abs=1e-12)
+        assert r[name]["log_error_sd"] == pytest.approx(0.0, abs=1e-12)
+        assert r[name]["slope"] == pytest.approx(1.0)
+    assert r["both"]["expected_log_sd"] == pytest.approx(np.log(speeds * scales).std())
+
+
+def test_magnitude_of_a_constant_translation_has_slope_zero_and_its_spread_as_error():
+    speeds = np.array([0.05, 0.10, 0.20, 0.40])
+    gt = torch.cat([_walk([0.0], speed=v) for v in speeds])
+    pred = _walk([0.0] * 4, speed=0.1)
+    row = pb.magnitude_breakdown(pred, gt, np.ones(4))["t+1"]
+    assert row["slope"] == pytest.approx(0.0, abs=1e-9)
+    err = np.log(0.1 / speeds)
+    assert row["log_error_median"] == pytest.approx(np.median(err))
+    assert row["log_error_sd"] == pytest.approx(err.std())
+    assert row["log_error_mad"] == pytest.approx(np.median(np.abs(err - np.median(err))))
+    # twice the scale everywhere: a pure bias, log 2, no spread
+    biased = pb.magnitude_breakdown(_walk([0.0] * 4, speed=0.2), _walk([0.0] * 4, speed=0.1), np.ones(4))
+    assert biased["both"]["log_error_median"] == pytest.approx(math.log(2.0))
+    assert biased["both"]["log_error_sd"] == pytest.approx(0.0, abs=1e-12)
+    assert math.isnan(biased["both"]["slope"])  # no spread in the expected magnitude: nothing to fit
+
+
 def test_static_pairs_and_bad_shapes():
     gt = torch.eye(4, dtype=torch.float64).repeat(3, 2, 1, 1)
     r = pb.pose_breakdown(gt.clone(), gt)
@@ -113,7 +144,11 @@ def test_on_a_trained_run_end_to_end(smoke_run, tmp_path, monkeypatch, expect_cl
     assert report["triplets"] == 4  # smoke: 1 test sequence of 6 frames
     both = report["sources"]["both"]
     assert both["pairs"] == 8 and 0 <= both["angle_deg"] <= 180 and np.isfinite(both["lateral"]["error_sd"])
-    assert "# Pose breakdown:" in proc.stdout
+    assert "# Pose breakdown:" in proc.stdout and "magnitude" not in report
+    proc = subprocess.run([*tool, "--magnitude"], env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    mag = json.loads((run_dir / "pose.json").read_text())["magnitude"]["both"]
+    assert np.isfinite(mag["log_error_sd"]) and mag["log_error_sd"] >= 0 and "log error median" in proc.stdout
     monkeypatch.setenv("MINIDEPTHCL_DATA", env["MINIDEPTHCL_DATA"])
     cases = [
         ([str(run_dir), "--task", "kitti"], "--task: 'kitti' is not a task of this run"),
