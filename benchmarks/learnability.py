@@ -40,7 +40,7 @@ from minidepthcl.config import SEQUENCES, build_config
 from minidepthcl.continual.trainer import Trainer
 from minidepthcl.data.synthetic import load_synthetic_task
 from minidepthcl.data.tasks import TaskData
-from minidepthcl.evaluation.evaluate import pose_errors, predict_depth, predict_poses
+from minidepthcl.evaluation.evaluate import eval_mode, pose_errors, predict_depth, predict_poses
 from minidepthcl.io import atomic_write_bytes, write_json_and_markdown
 from minidepthcl.ops import photometric, warp
 from minidepthcl.reference import metrics as ref_metrics
@@ -92,15 +92,13 @@ def pose_health(model, test: TaskData, device: str = "cpu") -> dict[str, float]:
     """Translation cosine per source, rotation error, scale ratio, depth median and floor fraction."""
     predicted, gt = predict_poses(model, test, device)
     err = [pose_errors(predicted[:, k], gt[:, k]) for k in range(predicted.shape[1])]  # t-1, t+1
-    was = model.training
-    model.eval()
     med, floor = [], []
-    for start in range(0, len(test), 16):
-        frames = test.batch(np.arange(start, min(start + 16, len(test))))["frames"]
-        depth = predict_depth(model, frames[:, 1].to(device).float() / 255)
-        med.append(depth.flatten(1).median(1).values.cpu())
-        floor.append((depth < 0.11).float().mean((1, 2, 3)).cpu())
-    model.train(was)
+    with eval_mode(model):
+        for start in range(0, len(test), 16):
+            frames = test.batch(np.arange(start, min(start + 16, len(test))))["frames"]
+            depth = predict_depth(model, frames[:, 1].to(device).float() / 255)
+            med.append(depth.flatten(1).median(1).values.cpu())
+            floor.append((depth < 0.11).float().mean((1, 2, 3)).cpu())
 
     def mean(x) -> float:
         return float(np.mean(x)) if len(x) else float("nan")

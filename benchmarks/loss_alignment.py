@@ -36,7 +36,7 @@ import torch
 
 from minidepthcl.diagnostics import diagnostic_parser, run_diagnostic, synthetic_task_of_run
 from minidepthcl.errors import ConfigError
-from minidepthcl.evaluation.evaluate import bin_means, predict_depth, quantile_bins
+from minidepthcl.evaluation.evaluate import bin_means, eval_mode, predict_depth, quantile_bins
 from minidepthcl.experiment import Run
 from minidepthcl.models import DepthPoseModel
 from minidepthcl.ops import metrics, objective, photometric
@@ -166,17 +166,12 @@ def run_alignment(
     if "depth" not in b or "gt_T" not in b:
         raise ConfigError(f"task: {task.name} needs ground-truth depth and poses (synthetic data)")
     frames = b["frames"].float().div_(255.0)
-    was_training = model.training
-    model.eval()
     preds, poses = [], []
-    try:
-        with torch.no_grad():
-            for s in range(0, len(frames), batch_size):
-                f = frames[s : s + batch_size]
-                preds.append(predict_depth(model, f[:, 1], *depth_range))
-                poses.append(model.forward_pose(f[:, 1], f[:, [0, 2]]).T)
-    finally:
-        model.train(was_training)
+    with eval_mode(model), torch.no_grad():
+        for s in range(0, len(frames), batch_size):
+            f = frames[s : s + batch_size]
+            preds.append(predict_depth(model, f[:, 1], *depth_range))
+            poses.append(model.forward_pose(f[:, 1], f[:, [0, 2]]).T)
     valid = b["depth"] > 0
     gt = torch.where(valid, b["depth"].double(), depth_range[1]).clamp(*depth_range)
     preds, poses = torch.cat(preds), torch.cat(poses)

@@ -36,10 +36,11 @@ from typing import Any
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 from minidepthcl.data.tasks import TaskSource
 from minidepthcl.diagnostics import diagnostic_parser, run_diagnostic, synthetic_task_of_run
-from minidepthcl.evaluation.evaluate import pose_errors, predict_poses
+from minidepthcl.evaluation.evaluate import eval_mode, pose_errors, predict_poses
 from minidepthcl.experiment import Run
 from minidepthcl.models import DepthPoseModel
 from minidepthcl.ops import objective
@@ -103,24 +104,22 @@ def depth_scales(
 
     ``D_warp``: the depth the warp of training uses (``objective.warp_depths``, finest scale, eval mode).
     """
-    was = model.training
-    model.eval()
     scales = []
-    for start in range(0, len(task), batch_size):
-        b = task.batch(np.arange(start, min(start + batch_size, len(task))))
-        images = b["frames"][:, 1].float() / 255
-        H, W = images.shape[-2:]
-        _, depths = objective.warp_depths(
-            model.forward_depth(images), H, W, min_depth, max_depth, depth_scale
-        )
-        z = b["depth"].double()
-        d = depths[0].double()
-        if d.shape[-2:] != z.shape[-2:]:
-            d = torch.nn.functional.interpolate(d, size=z.shape[-2:], mode="bilinear", align_corners=False)
-        for di, zi in zip(d, z, strict=True):
-            valid = zi > 0
-            scales.append(float(torch.median(di[valid] / zi[valid])))
-    model.train(was)
+    with eval_mode(model):
+        for start in range(0, len(task), batch_size):
+            b = task.batch(np.arange(start, min(start + batch_size, len(task))))
+            images = b["frames"][:, 1].float() / 255
+            H, W = images.shape[-2:]
+            _, depths = objective.warp_depths(
+                model.forward_depth(images), H, W, min_depth, max_depth, depth_scale
+            )
+            z = b["depth"].double()
+            d = depths[0].double()
+            if d.shape[-2:] != z.shape[-2:]:
+                d = F.interpolate(d, size=z.shape[-2:], mode="bilinear", align_corners=False)
+            for di, zi in zip(d, z, strict=True):
+                valid = zi > 0
+                scales.append(float(torch.median(di[valid] / zi[valid])))
     return np.asarray(scales)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 import torch
@@ -12,6 +13,18 @@ from minidepthcl.data.tasks import TaskSource
 from minidepthcl.errors import ConfigError, DataError
 from minidepthcl.models import DepthPoseModel
 from minidepthcl.ops import camera, metrics
+
+
+@contextmanager
+def eval_mode(model: torch.nn.Module) -> Iterator[torch.nn.Module]:
+    """``model`` in eval mode inside the block, its previous mode restored on the way out, error or not
+    (an evaluation that raises halfway must not leave a training model with frozen BatchNorm)."""
+    was_training = model.training
+    model.eval()
+    try:
+        yield model
+    finally:
+        model.train(was_training)
 
 
 @torch.no_grad()
@@ -39,9 +52,7 @@ def predict_test_set(
     the GT depth and the model's depth resized to the GT resolution. The model is in eval mode while the
     batches are drawn, then restored."""
     indices = np.arange(len(task)) if indices is None else np.asarray(indices)
-    was_training = model.training
-    model.eval()
-    try:
+    with eval_mode(model):
         for start in range(0, len(indices), batch_size):
             batch = task.batch(indices[start : start + batch_size])
             if "depth" not in batch:
@@ -52,8 +63,6 @@ def predict_test_set(
             if pred.shape[-2:] != gt.shape[-2:]:
                 pred = F.interpolate(pred, size=gt.shape[-2:], mode="bilinear", align_corners=False)
             yield gt, pred
-    finally:
-        model.train(was_training)
 
 
 def per_image_errors(
@@ -140,17 +149,15 @@ def predict_poses(
     Raises:
         DataError: the task has no ground-truth poses.
     """
-    was = model.training
-    model.eval()
     predicted, gt = [], []
-    for start in range(0, len(task), batch_size):
-        b = task.batch(np.arange(start, min(start + batch_size, len(task))))
-        if "gt_T" not in b:
-            raise DataError(f"data: task {task.name!r} has no ground-truth poses")
-        frames = b["frames"].to(device).float() / 255
-        predicted.append(model.forward_pose(frames[:, 1], frames[:, [0, 2]]).T.double().cpu())
-        gt.append(b["gt_T"].double())
-    model.train(was)
+    with eval_mode(model):
+        for start in range(0, len(task), batch_size):
+            b = task.batch(np.arange(start, min(start + batch_size, len(task))))
+            if "gt_T" not in b:
+                raise DataError(f"data: task {task.name!r} has no ground-truth poses")
+            frames = b["frames"].to(device).float() / 255
+            predicted.append(model.forward_pose(frames[:, 1], frames[:, [0, 2]]).T.double().cpu())
+            gt.append(b["gt_T"].double())
     return torch.cat(predicted), torch.cat(gt)
 
 

@@ -8,7 +8,13 @@ import torch
 from conftest import fake_task
 
 from minidepthcl.errors import DataError
-from minidepthcl.evaluation.evaluate import per_image_errors, predict_depth, predict_test_set
+from minidepthcl.evaluation.evaluate import (
+    eval_mode,
+    per_image_errors,
+    predict_depth,
+    predict_poses,
+    predict_test_set,
+)
 from minidepthcl.models import DepthPoseModel
 
 
@@ -36,3 +42,28 @@ def test_a_split_without_depth_is_a_named_data_error():
     with pytest.raises(DataError, match="task: vkitti2 has no ground-truth depth"):
         next(predict_test_set(model, fake_task("vkitti2", 0, "train")))
     assert model.training
+
+
+def test_eval_mode_restores_the_mode_on_the_way_out_error_or_not():
+    model = DepthPoseModel.from_config("smoke").train()
+    with eval_mode(model) as m:
+        assert m is model and not model.training
+    assert model.training
+    with pytest.raises(RuntimeError, match="halfway"), eval_mode(model):
+        raise RuntimeError("halfway")
+    assert model.training
+    model.eval()
+    with eval_mode(model):
+        pass
+    assert not model.training  # an eval-mode model stays in eval mode
+
+
+def test_predict_poses_without_gt_poses_is_a_named_data_error_and_restores_the_mode():
+    model = DepthPoseModel.from_config("smoke").train()
+    task = fake_task("nyuv2", 0, "train")
+    task.poses = None
+    with pytest.raises(DataError, match="task 'nyuv2' has no ground-truth poses"):
+        predict_poses(model, task)
+    assert model.training
+    predicted, gt = predict_poses(model, fake_task("nyuv2", 0, "train"))
+    assert predicted.shape == gt.shape == (8, 2, 4, 4) and model.training
