@@ -364,6 +364,9 @@ def validate(cfg: RunConfig) -> None:
         ),
         ("eval.batch_size", cfg.eval.batch_size >= 1, "an integer >= 1"),
         ("checkpoint_every", cfg.checkpoint_every >= 1, "an integer >= 1"),
+        ("seed", cfg.seed >= 0, "an integer >= 0"),
+        ("data.render_seed", cfg.data.render_seed >= 0, "an integer >= 0"),
+        ("threads", cfg.threads >= 0, "an integer >= 0 (0 = torch's default)"),
         ("device", cfg.device == "cpu" or cfg.device.startswith("cuda"), "'cpu' or 'cuda[:N]'"),
     ]
     for key, ok, expected in checks:

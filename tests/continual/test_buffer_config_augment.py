@@ -102,6 +102,9 @@ def test_set_overrides_nested_and_frozen_sections():
         (["model.width=-1"], "model"),
         (["train"], "expected key=value"),
         (["method.buffer_size=0"], "buffer_size"),
+        (["seed=-1"], "^seed: expected an integer >= 0"),
+        (["data.render_seed=-2"], "data.render_seed: expected an integer >= 0"),
+        (["threads=-3"], r"^threads: expected an integer >= 0 \(0 = torch's default\)"),
     ],
 )
 def test_bad_config_values_are_rejected_with_the_key(sets, match):
