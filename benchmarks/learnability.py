@@ -29,6 +29,7 @@ import argparse
 import json
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -58,7 +59,9 @@ def baselines(train: TaskData, test: TaskData) -> dict[str, Any]:
     const = _scores(gt, np.ones_like(gt), test)
     d = train.depth.double().numpy()
     d = np.where(d > 0, d, np.nan).reshape(-1, *d.shape[2:])
-    median = np.nan_to_num(np.nanmedian(d, axis=0), nan=float(np.nanmedian(d)))
+    with warnings.catch_warnings():  # pixels never valid in training (always sky) take the global median
+        warnings.filterwarnings("ignore", "All-NaN slice encountered", RuntimeWarning)
+        median = np.nan_to_num(np.nanmedian(d, axis=0), nan=float(np.nanmedian(d)))
     layout = _scores(gt, np.broadcast_to(median, gt.shape).copy(), test)
     floor, identity = [], []
     for start in range(0, len(test), 16):
