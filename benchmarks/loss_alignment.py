@@ -15,7 +15,9 @@ pose** it is evaluated under
   ``log(pred / gt)``.
 
 With it come the run's own abs_rel on the same images (the CUDE metric), and the loss the run actually
-reached: its own depth with its own pose (eval mode), the objective it was minimising. If that is well above
+reached: its own depth with its own pose (eval mode), the objective it was minimising (with
+``train.depth_scale > 0`` the depth the warp of training used: each map scale-normalised to harmonic mean
+``depth_scale``, since its pose network's translation is in those units). If that is well above
 the loss under the truth, the network did not find the minimum the loss has; if the truth were not the
 minimum, the loss itself would be at fault. Every mean is over the pixels with a GT depth (street domains:
 the sky beyond the 80 m of GT is left out, as the metrics leave it).
@@ -89,6 +91,7 @@ def alignment(
     gt: torch.Tensor,
     pred: torch.Tensor | None = None,
     pred_T: torch.Tensor | None = None,
+    pred_warp: torch.Tensor | None = None,
     exponents: Sequence[float] = EXPONENTS,
     path: Sequence[float] = PATH,
     bins: int = 5,
@@ -105,6 +108,8 @@ def alignment(
         gt: ``(N, 1, H, W)`` GT depth, > 0 everywhere (invalid pixels filled, clamped to the depth range).
         pred: ``(N, 1, H, W)`` the run's depth, or None (then only the GT rows).
         pred_T: ``(N, 2, 4, 4)`` the run's own pose, or None.
+        pred_warp: ``(N, 1, H, W)`` the depth the run's own pose goes with (its scale-normalised depth when
+            it trained with ``depth_scale > 0``); None: ``pred``.
         exponents, path: the GT log-range exponents and the prediction-to-GT path steps.
         bins: GT-depth quantile bins (of the valid pixels).
         valid: ``(N, 1, H, W)`` bool, the pixels with a GT depth; None: all.
@@ -142,7 +147,7 @@ def alignment(
     pred_maps = photometric_maps(frames, K, gt_T, scaled, **loss)
     report["pred_loss"] = float(pred_maps[v].mean())
     if pred_T is not None:
-        report["own_pose_loss"] = mean_loss(pred_T, pred)
+        report["own_pose_loss"] = mean_loss(pred_T, pred if pred_warp is None else pred_warp.double())
     columns = {"gt_loss": gt_maps, "pred_loss": pred_maps, "log_ratio": (scaled / gt)[:, 0].log()}
     report["by_depth"] = bin_means(edges, which, {k: c[v].numpy() for k, c in columns.items()})
     return report
@@ -154,13 +159,16 @@ def run_alignment(
     loss: dict[str, Any],
     depth_range: tuple[float, float] = (0.1, 100.0),
     batch_size: int = 32,
+    depth_scale: float = 0.0,
     **kw: Any,
 ) -> dict[str, Any]:
     """:func:`alignment` of ``model`` on every triplet of ``task`` (a synthetic task with depth and poses).
 
     ``loss`` holds :func:`photometric_maps`' settings; ``depth_range`` is the model's ``disp_to_depth``
-    range. The GT's invalid pixels (0: sky beyond the GT range, ...) are left out of every mean and warped
-    as far as the range allows; the GT is clamped to the range, the depths a prediction can take.
+    range, ``depth_scale`` the run's ``train.depth_scale`` (the own-pose loss warps with the depth
+    ``objective.warp_depths`` gives, as training did). The GT's invalid pixels (0: sky beyond the GT range,
+    ...) are left out of every mean and warped as far as the range allows; the GT is clamped to the range, the
+    depths a prediction can take.
     """
     b = task.batch(np.arange(len(task)))
     if "depth" not in b or "gt_T" not in b:
@@ -175,7 +183,8 @@ def run_alignment(
     valid = b["depth"] > 0
     gt = torch.where(valid, b["depth"].double(), depth_range[1]).clamp(*depth_range)
     preds, poses = torch.cat(preds), torch.cat(poses)
-    report = alignment(frames, b["K"], b["gt_T"], gt, preds, poses, valid=valid, **kw, **loss)
+    warp = None if depth_scale == 0 else objective.normalise_depth_scale(1 / preds[None], depth_scale)[0]
+    report = alignment(frames, b["K"], b["gt_T"], gt, preds, poses, warp, valid=valid, **kw, **loss)
     ev = task.eval  # the run's own metric on this split: how well it fits the images it was trained on
     errors = metrics.depth_errors(
         b["depth"].double(), preds.double(), ev.min_depth, ev.max_depth, crop=ev.crop
@@ -226,7 +235,9 @@ def main(argv: list[str] | None = None) -> int:
         loss = {"rho": t.rho, "padding": t.padding, "automask": t.automask}
         depth_range = (cfg.model.min_depth, cfg.model.max_depth)
         report = {"task": task.name, "split": args.split}
-        return report | run_alignment(model, task, loss, depth_range, bins=args.bins)
+        return report | run_alignment(
+            model, task, loss, depth_range, bins=args.bins, depth_scale=t.depth_scale
+        )
 
     return run_diagnostic(args, "alignment", build, to_markdown)
 

@@ -12,6 +12,8 @@ import pytest
 import torch
 from conftest import load_benchmark
 
+from minidepthcl.data.tasks import EvalSettings
+
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -131,3 +133,52 @@ def test_on_a_trained_run_end_to_end(smoke_run, tmp_path, monkeypatch, expect_cl
         ([str(tmp_path / "nowhere")], "checkpoint: no file"),
     ]
     expect_clean_errors(la.main, cases)
+
+
+def test_own_pose_loss_warps_with_pred_warp_when_given():
+    frames, K, T, gt = _plane_video()
+    r = la.alignment(frames, K, T, gt, gt * 5, T, pred_warp=gt)
+    assert r["own_pose_loss"] == pytest.approx(r["gt_loss"], abs=1e-12)  # pred_warp, not pred, is warped
+    assert la.alignment(frames, K, T, gt, gt * 5, T)["own_pose_loss"] > 0.01
+
+
+class _PlaneModel(torch.nn.Module):
+    """A stand-in network: 10 m everywhere (5x the plane's 2 m) and the true pose of ``_plane_video``."""
+
+    def __init__(self, T: torch.Tensor):
+        super().__init__()
+        self.T = T
+
+    def forward_depth(self, images):
+        scaled = torch.full_like(images[:, :1], 1 / 10)  # disp_to_depth's 1 / depth in the (0.1, 100) range
+        return [(scaled - 1 / 100) / (1 / 0.1 - 1 / 100)]
+
+    def forward_pose(self, target, sources):
+        return type("Pose", (), {"T": self.T.expand(len(target), 2, 4, 4)})()
+
+
+class _PlaneTask:
+    name, eval = "kitti", EvalSettings()
+
+    def __init__(self):
+        frames, self.K, self.T, gt = _plane_video()
+        self.frames, self.depth = (frames * 255).round().to(torch.uint8), gt.float()
+
+    def __len__(self) -> int:
+        return 1
+
+    def batch(self, indices):
+        return {"frames": self.frames, "K": self.K, "gt_T": self.T, "depth": self.depth}
+
+
+def test_run_alignment_warps_own_pose_with_the_scale_normalised_depth_of_training():
+    """A network whose pose is metric for the normalised map (harmonic mean 2 m) and whose raw depth is not:
+    with the run's ``depth_scale`` its own-pose loss is the truth's; without it, the raw 10 m warp is off."""
+    task = _PlaneTask()
+    model = _PlaneModel(task.T)
+    loss = {"rho": 0.85, "padding": "zeros", "automask": True}
+    normalised = la.run_alignment(model, task, loss, depth_scale=2.0)
+    raw = la.run_alignment(model, task, loss)
+    assert normalised["own_pose_loss"] == pytest.approx(normalised["gt_loss"], abs=1e-6)
+    assert raw["own_pose_loss"] > 0.01
+    assert normalised["abs_rel"] == raw["abs_rel"] == pytest.approx(0.0, abs=1e-6)  # median-scaled: exact
