@@ -100,6 +100,7 @@ def test_resume_after_a_kill_gives_the_uninterrupted_numbers(env, tmp_path):
     assert _numbers(tmp_path / "cut") == _numbers(tmp_path / "full")
 
 
+@pytest.mark.slow  # ~27 s each: CI's second step
 def test_reproduce_writes_the_comparison_table(env, tmp_path):
     out = tmp_path / "repro"
     proc = run(
@@ -233,6 +234,7 @@ def test_pretrain_starts_from_random_weights(preset, monkeypatch, tmp_path):
     assert build_config(preset).model.pretrained == ("playground-tiny" if preset == "tiny" else "")
 
 
+@pytest.mark.slow  # ~27 s each: CI's second step
 def test_pretrain_writes_reproducible_weights_that_train_starts_from(env, tmp_path):
     import torch
 
