@@ -38,7 +38,7 @@ import torch
 
 from minidepthcl.diagnostics import diagnostic_parser, run_diagnostic, synthetic_task_of_run
 from minidepthcl.errors import ConfigError
-from minidepthcl.evaluation.evaluate import bin_means, eval_mode, predict_depth, quantile_bins
+from minidepthcl.evaluation.evaluate import bin_means, eval_mode, quantile_bins
 from minidepthcl.experiment import Run
 from minidepthcl.models import DepthPoseModel
 from minidepthcl.ops import metrics, objective, photometric
@@ -174,16 +174,19 @@ def run_alignment(
     if "depth" not in b or "gt_T" not in b:
         raise ConfigError(f"task: {task.name} needs ground-truth depth and poses (synthetic data)")
     frames = b["frames"].float().div_(255.0)
-    preds, poses = [], []
+    H, W = frames.shape[-2:]
+    preds, warps, poses = [], [], []
     with eval_mode(model), torch.no_grad():
         for s in range(0, len(frames), batch_size):
             f = frames[s : s + batch_size]
-            preds.append(predict_depth(model, f[:, 1], *depth_range))
+            disps = model.forward_depth(f[:, 1])[:1]  # the finest scale, as the metric reads it
+            preds.append(objective.warp_depths(disps, H, W, *depth_range)[1][0])
+            warps.append(objective.warp_depths(disps, H, W, *depth_range, depth_scale)[1][0])
             poses.append(model.forward_pose(f[:, 1], f[:, [0, 2]]).T)
     valid = b["depth"] > 0
     gt = torch.where(valid, b["depth"].double(), depth_range[1]).clamp(*depth_range)
     preds, poses = torch.cat(preds), torch.cat(poses)
-    warp = None if depth_scale == 0 else objective.normalise_depth_scale(1 / preds[None], depth_scale)[0]
+    warp = None if depth_scale == 0 else torch.cat(warps)
     report = alignment(frames, b["K"], b["gt_T"], gt, preds, poses, warp, valid=valid, **kw, **loss)
     ev = task.eval  # the run's own metric on this split: how well it fits the images it was trained on
     errors = metrics.depth_errors(
