@@ -169,10 +169,18 @@ def _preset_tiny() -> dict[str, Any]:
     # The recipe of benchmarks/learnability.py (README "Learnability"; the model side in models/presets.py):
     # lr 3e-4 with a 50-step warm-up shortens the inverted-depth phases seen at 1e-4. Scale-normalised depth
     # (harmonic mean 3 m), with data_synth 1.2: nyuv2 alone 0.210 / 0.216 / 0.209 on seeds 0 / 1 / 2 against
-    # its bar of 0.218 (README "Why nyuv2 missed 0.6 x constant").
+    # its bar of 0.218. Weight decay 3e-4 (Adam's L2; not in the paper): Joint fits the nyuv2 training rooms
+    # as well as nyuv2 alone yet generalised worse (0.233 / 0.242 / 0.236); with it 0.213 / 0.215 / 0.207,
+    # and alone 0.199 / 0.206 / 0.201 (README "Why nyuv2 missed 0.6 x constant").
     return {
         "data": {"n_train_sequences": 12, "n_test_sequences": 4, "frames": 30},
-        "train": {"epochs_per_task": 12, "lr": 3e-4, "warmup_steps": 50, "depth_scale": 3.0},
+        "train": {
+            "epochs_per_task": 12,
+            "lr": 3e-4,
+            "warmup_steps": 50,
+            "depth_scale": 3.0,
+            "weight_decay": 3e-4,
+        },
         "method": {"ema_horizon": 0.67},
         "checkpoint_every": 200,
     }
@@ -202,9 +210,10 @@ PRETRAIN: dict[str, dict[str, Any]] = {
     "smoke": {"data": {"tasks": [PRETRAIN_DOMAIN]}},
     "tiny": {
         # 2688 steps, ~16 minutes on one core: minidepthcl/assets/playground-tiny.pt (trained before the tiny
-        # recipe had scale-normalised depth: off here, so that the command still reproduces those weights)
+        # recipe had scale-normalised depth and weight decay: both off here, so that the command still
+        # reproduces those weights)
         "data": {"tasks": [PRETRAIN_DOMAIN], "n_train_sequences": 64, "n_test_sequences": 4, "frames": 30},
-        "train": {"epochs_per_task": 12, "depth_scale": 0.0},
+        "train": {"epochs_per_task": 12, "depth_scale": 0.0, "weight_decay": 0.0},
     },
     "paper": {"data": {"tasks": [PRETRAIN_DOMAIN], "n_train_sequences": 400, "frames": 32}},
 }
@@ -340,6 +349,7 @@ def validate(cfg: RunConfig) -> None:
         ("train.lr_decay_at", 0 < cfg.train.lr_decay_at <= 1, "a fraction in (0, 1]"),
         ("train.lr_decay", 0 < cfg.train.lr_decay <= 1, "a factor in (0, 1]"),
         ("train.warmup_steps", cfg.train.warmup_steps >= 0, "an integer >= 0"),
+        ("train.weight_decay", cfg.train.weight_decay >= 0, "a number >= 0 (Adam's L2 coefficient)"),
         ("train.grad_clip", cfg.train.grad_clip >= 0, "a number >= 0"),
         ("train.rho", 0 <= cfg.train.rho <= 1, "a number in [0, 1]"),
         ("train.smoothness_weight", cfg.train.smoothness_weight >= 0, "a number >= 0"),

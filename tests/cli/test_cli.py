@@ -232,6 +232,13 @@ def test_pretrain_starts_from_random_weights(preset, monkeypatch, tmp_path):
         cli.main(["pretrain", "--preset", preset, "--out", str(tmp_path / "run"), "--quiet"])
     assert seen["cfg"].model.pretrained == "" and seen["cfg"].data.tasks == ("playground",)
     assert build_config(preset).model.pretrained == ("playground-tiny" if preset == "tiny" else "")
+    if preset == "tiny":
+        # The shipped weights predate scale-normalised depth and weight decay in the tiny recipe: pretraining
+        # pins both off, so that the recorded command still reproduces them while the CL runs use them.
+        recipe = build_config("tiny").train
+        assert (recipe.depth_scale, recipe.weight_decay) == (3.0, 3e-4)
+        assert (seen["cfg"].train.depth_scale, seen["cfg"].train.weight_decay) == (0.0, 0.0)
+        assert seen["cfg"].train.lr == recipe.lr and seen["cfg"].train.epochs_per_task == 12
 
 
 @pytest.mark.slow  # ~27 s each: CI's second step
