@@ -17,6 +17,7 @@ its time, and over the full step's, against a 1024x1024 float32 matrix product t
 
     python benchmarks/step.py --preset tiny --repeats 30 --threads 1
     python benchmarks/step.py --preset tiny --threads 1 --clock cpu   # on a shared machine: CPU time
+    python benchmarks/step.py --preset tiny --threads 1 --clock cpu --compile   # eager vs torch.compile
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from minidepthcl.config import build_config
 from minidepthcl.continual.buffer import ReservoirBuffer
 from minidepthcl.continual.step import LossSettings, compute_losses, prepare_inputs
 from minidepthcl.models import DepthPoseModel
+from minidepthcl.models.compiled import compile_networks
 from minidepthcl.ops import memory, objective, smoothness
 from minidepthcl.ops.photometric import AUTOMASK_TIE_TOLERANCE, _photometric_error
 from minidepthcl.reference import objective as ref_objective
@@ -100,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=30)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--clock", choices=sorted(CLOCKS), default="wall", help="wall time or process CPU time")
+    p.add_argument("--compile", action="store_true", help="also time the step with compiled networks")
     args = p.parse_args(argv)
     global _clock
     _clock = CLOCKS[args.clock]
@@ -122,26 +125,45 @@ def main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(0)
     inputs = prepare_inputs(stream, mem, rng, jitter=True, flip=True)
 
-    def full_step() -> None:
-        step_inputs = prepare_inputs(stream, mem, rng, jitter=True, flip=True)
-        losses = compute_losses(working, context, step_inputs, settings, True, rng)
-        optimizer.zero_grad(set_to_none=True)
-        losses["total"].backward()
-        optimizer.step()
-        memory.ema_step_(context, working, 1000, rng, alpha=0.999, nu=0.05)
-        buffer.add(stream, rng)
+    def step_fns(
+        working: DepthPoseModel, context: DepthPoseModel, optimizer: torch.optim.Optimizer
+    ) -> tuple[Callable[[], None], Callable[[], None]]:
+        """``(full_step, networks_alone)`` of one pair of models."""
 
-    def networks_alone() -> None:
-        frames = inputs.net_frames
-        disps = working.forward_depth(frames[:, 1])
-        pose = working.forward_pose(frames[:, 1], frames[:, [0, 2]])
-        loss = sum(d.sum() for d in disps) + pose.T.sum()
-        with torch.no_grad():
-            cm_disps = context.forward_depth(frames[-M:, 1])
-            cm_pose = context.forward_pose(frames[-M:, 1], frames[-M:, [0, 2]])
-            _ = sum(d.sum() for d in cm_disps) + cm_pose.T.sum()
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
+        def full_step() -> None:
+            step_inputs = prepare_inputs(stream, mem, rng, jitter=True, flip=True)
+            losses = compute_losses(working, context, step_inputs, settings, True, rng)
+            optimizer.zero_grad(set_to_none=True)
+            losses["total"].backward()
+            optimizer.step()
+            memory.ema_step_(context, working, 1000, rng, alpha=0.999, nu=0.05)
+            buffer.add(stream, rng)
+
+        def networks_alone() -> None:
+            frames = inputs.net_frames
+            disps = working.forward_depth(frames[:, 1])
+            pose = working.forward_pose(frames[:, 1], frames[:, [0, 2]])
+            loss = sum(d.sum() for d in disps) + pose.T.sum()
+            with torch.no_grad():
+                cm_disps = context.forward_depth(frames[-M:, 1])
+                cm_pose = context.forward_pose(frames[-M:, 1], frames[-M:, [0, 2]])
+                _ = sum(d.sum() for d in cm_disps) + cm_pose.T.sum()
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+
+        return full_step, networks_alone
+
+    full_step, networks_alone = step_fns(working, context, optimizer)
+    compiled: tuple[Callable[[], None], Callable[[], None]] | None = None
+    if args.compile:  # the same models compiled (a copy each), timed interleaved with the eager ones
+        working_c, context_c = copy.deepcopy(working), copy.deepcopy(context)
+        if not compile_networks([working_c, context_c], torch.device("cpu")):
+            return 1
+        compiled = step_fns(working_c, context_c, torch.optim.Adam(working_c.parameters(), lr=1e-4))
+        t0 = time.perf_counter()
+        for fn in compiled:
+            fn()  # compiles (or reads inductor's cache)
+        print(f"compile (first call of each, wall): {time.perf_counter() - t0:.1f} s")
 
     # Inputs of the loss parts, shaped as in a step (N = B + M rows, S = 2 sources, 4 scales).
     frames = inputs.loss_frames
@@ -199,13 +221,20 @@ def main(argv: list[str] | None = None) -> int:
     flops = count_flops(networks_alone)
     matmul, matmul_flops = matmul_timer()
     full, nets, mm = [], [], []
+    full_c, nets_c = [], []
     for _ in range(3):
         full.append(median_time(full_step, max(3, n // 3)))
         nets.append(median_time(networks_alone, max(3, n // 3)))
         mm.append(median_time(matmul, max(3, n // 3)))
+        if compiled is not None:
+            full_c.append(median_time(compiled[0], max(3, n // 3)))
+            nets_c.append(median_time(compiled[1], max(3, n // 3)))
     results["full step"] = statistics.median(full)
     results["networks alone"] = statistics.median(nets)
     results["1024x1024 float32 matmul"] = statistics.median(mm)
+    if compiled is not None:
+        results["full step, compiled networks (--compile)"] = statistics.median(full_c)
+        results["networks alone, compiled (--compile)"] = statistics.median(nets_c)
     parts = {
         "warping (upsample + 8 view syntheses, fwd+bwd)": part_warping,
         "SSIM / photometric / automask (fwd+bwd)": part_photometric,
@@ -237,6 +266,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {name} | {1000 * value:.1f} |")
     ratio = results["full step"] / results["networks alone"]
     print(f"\nratio full step / networks alone = {ratio:.2f} (target <= 1.3)")
+    if compiled is not None:
+        print(
+            "torch.compile speed-up (eager / compiled, same run): full step"
+            f" {results['full step'] / results['full step, compiled networks (--compile)']:.2f}x, networks"
+            f" {results['networks alone'] / results['networks alone, compiled (--compile)']:.2f}x"
+        )
     r = rates(
         flops,
         results["full step"],

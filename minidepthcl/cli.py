@@ -134,6 +134,8 @@ def _config_from_args(
         sets.append(f"data.root={json.dumps(str(args.data_root))}")
     if getattr(args, "threads", None):
         sets.append(f"threads={args.threads}")
+    if getattr(args, "compile", False):
+        sets.append("compile=true")
     cfg = build_config(args.preset, method or args.method, _merge(base, overrides), sets)
     if cfg.device.startswith("cuda"):
         import torch
@@ -170,6 +172,11 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", help="JSON file of config sections to override")
     p.add_argument("--data-root", help="dataset root (default: rendered into the cache dir on first use)")
     p.add_argument("--threads", type=int, help="torch threads per run")
+    p.add_argument(
+        "--compile",
+        action="store_true",
+        help="torch.compile the networks (inductor; eager, with one line, where it cannot compile)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 

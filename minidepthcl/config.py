@@ -151,6 +151,9 @@ class RunConfig:
     seed: int = 0
     device: str = "cpu"
     threads: int = 0  # torch threads; 0 = leave torch's default
+    # torch.compile the depth and pose networks (models/compiled.py; eager with one line where it cannot).
+    # Like device and threads it changes the rounding, not the computation: not compared on resume.
+    compile: bool = False
     checkpoint_every: int = 200  # steps; task ends always checkpoint
     data: DataConfig = field(default_factory=DataConfig)
     model: ModelConfig = field(default_factory=ModelConfig)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import copy
 import math
+import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -48,6 +49,7 @@ from minidepthcl.errors import CheckpointError, ConfigError, DivergedError
 from minidepthcl.evaluation.evaluate import per_image_errors
 from minidepthcl.io import atomic_torch_save, atomic_write_bytes, load_checkpoint
 from minidepthcl.models import DepthPoseModel
+from minidepthcl.models.compiled import compile_networks
 from minidepthcl.ops.memory import ema_step_
 
 # Random stream ids: the second word of every seed sequence (step_rng). APPEND-ONLY: every committed result,
@@ -172,6 +174,9 @@ class Trainer:
         if m.context_model:
             self.context = copy.deepcopy(self.working).eval()
             self.context.requires_grad_(False)
+        models = [self.working] + ([self.context] if self.context is not None else [])
+        # after the deepcopy: each model gets its own compiled forward passes (state_dict keys unchanged)
+        compiled = cfg.compile and compile_networks(models, self.device, self._warn)
         H, W = self.stream[0].image_size
         self.buffer = ReservoirBuffer(m.buffer_size, (3, 3, H, W)) if m.replay else None
         self.progress = Progress()
@@ -185,6 +190,8 @@ class Trainer:
             "losses": [],
             "timings": {"train_s": [0.0] * n_rows, "eval_s": [0.0] * n_rows, "steps": [0] * n_rows},
         }
+        if cfg.compile:
+            self.results["compiled"] = compiled  # False: it fell back to eager
         if self.val_tasks:
             self.results["val_matrices"] = {
                 name: [[None] * len(self.val_tasks) for _ in range(n_rows)] for name in cfg.method.evaluate
@@ -274,6 +281,11 @@ class Trainer:
             self._share_first_task()
 
     # ------------------------------------------------------------------------- seams around the method
+    def _warn(self, line: str) -> None:
+        """A line the user must see even with ``quiet`` (on the main process only)."""
+        if self.dist.is_main:
+            print(line, file=sys.stderr)
+
     @contextmanager
     def _timed(self, key: str, task_idx: int) -> Iterator[None]:
         """Add the wall time of the block to ``results["timings"][key][task_idx]``."""
@@ -574,11 +586,15 @@ class Trainer:
         torch.set_rng_state(state["torch_rng"])
 
 
+#: Top-level keys that say how a run executes, not what it computes: never compared between configurations.
+EXECUTION_KEYS = ("device", "threads", "compile")
+
+
 def _comparable(config: dict[str, Any]) -> dict[str, Any]:
-    """The parts of a config that must match for a resume: all but the device and thread count, which may
-    change (they change the rounding, not the computation: docs/guarantees.md); keys moved since the config
-    was saved at their new place (``config.upgrade_saved``)."""
-    return {k: v for k, v in upgrade_saved(config).items() if k not in ("device", "threads")}
+    """The parts of a config that must match for a resume: all but :data:`EXECUTION_KEYS`, which may change
+    (they change the rounding, not the computation: docs/guarantees.md); keys moved since the config was
+    saved at their new place (``config.upgrade_saved``)."""
+    return {k: v for k, v in upgrade_saved(config).items() if k not in EXECUTION_KEYS}
 
 
 def config_change(saved: dict[str, Any], current: dict[str, Any]) -> str | None:

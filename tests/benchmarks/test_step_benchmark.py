@@ -53,3 +53,12 @@ def test_the_script_prints_flops_and_rates_consistent_with_its_table(capsys: pyt
     assert gflop > 0
     assert nets == pytest.approx(gflop / (ms["networks alone"] / 1000), rel=0.05, abs=0.1)
     assert mm == pytest.approx(2 * 1024**3 / 1e9 / (ms["1024x1024 float32 matmul"] / 1000), rel=0.05, abs=0.1)
+
+
+def test_compile_without_a_compiler_says_so_and_fails(monkeypatch, capsys) -> None:
+    def no_compiler(*args, **kwargs):
+        raise RuntimeError("InvalidCxxCompiler: No working C++ compiler found")
+
+    monkeypatch.setattr(torch, "compile", no_compiler)
+    assert sb.main(["--preset", "smoke", "--threads", "1", "--repeats", "1", "--compile"]) == 1
+    assert "torch.compile is unavailable here" in capsys.readouterr().out
