@@ -26,6 +26,7 @@ from minidepthcl.data.synthetic import load_synthetic_task
 from minidepthcl.data.tasks import TaskSource
 from minidepthcl.errors import CheckpointError, ConfigError, DataError
 from minidepthcl.io import (
+    LOCK,
     atomic_write_bytes,
     atomic_write_json,
     load_checkpoint,
@@ -187,10 +188,25 @@ def writing_run(out_dir: Path, resume: bool) -> Iterator[None]:
     if not distributed.from_env().is_main:
         yield
         return
+    created = not out_dir.exists()
     with run_lock(out_dir):
         check_run_dir(out_dir, resume)
         remove_stale_temporaries(out_dir)
-        yield
+        try:
+            yield
+        except BaseException:
+            if created:  # failed before writing anything (bad data, full disk): leave no empty run folder
+                _remove_if_only_lock(out_dir)
+            raise
+
+
+def _remove_if_only_lock(out_dir: Path) -> None:
+    try:
+        if [p.name for p in out_dir.iterdir()] == [LOCK]:
+            (out_dir / LOCK).unlink()
+            out_dir.rmdir()
+    except OSError:
+        pass  # best effort: the error being raised is the one to report
 
 
 def _train(

@@ -180,6 +180,7 @@ def test_a_structurally_wrong_manifest_is_named(data_copy, capsys, tmp_path, dam
     manifest = data_copy / "manifest.json"
     manifest.write_text(json.dumps(damage(json.loads(manifest.read_text()))))
     fails(capsys, [*train(tmp_path / "out"), "--data-root", str(data_copy)], str(manifest), needle)
+    assert not (tmp_path / "out").exists()
     assert data_synth_main(["verify", "--root", str(data_copy)]) == 2
     err = capsys.readouterr().err
     assert "malformed manifest" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
@@ -204,6 +205,15 @@ def test_a_data_file_with_bad_intrinsics_or_poses_is_named(data_copy, capsys, tm
     manifest["domains"]["vkitti2"]["files"]["train/seq_0001.npz"]["sha256"] = sha
     (data_copy / "manifest.json").write_text(json.dumps(manifest))
     fails(capsys, [*train(tmp_path / "out"), "--data-root", str(data_copy)], str(path), needle)
+    assert not (tmp_path / "out").exists()  # a run that failed before writing anything leaves no folder
+
+
+def test_a_failed_run_keeps_a_folder_it_did_not_create(data_copy, capsys, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (data_copy / "manifest.json").write_text("{not json")
+    fails(capsys, [*train(out), "--data-root", str(data_copy)], "manifest.json")
+    assert out.is_dir()  # the user's folder stays (with the lock file)
 
 
 # ------------------------------------------------------------------------------------------------- races
@@ -268,7 +278,7 @@ def test_a_full_disk_is_named_and_leaves_no_temporary_file(trained, tmp_path, ca
     try:
         out = disk / "run"
         fails(capsys, train(out), f"cannot write {out / 'checkpoint.pt'}", "No space left on device")
-        assert sorted(p.name for p in out.iterdir()) == [".lock"]  # no half-written file, no .tmp
+        assert not out.exists()  # no half-written file, no .tmp, no empty run folder
     finally:
         subprocess.run(["umount", str(disk)], check=True)
 
