@@ -331,11 +331,11 @@ def read_results(path: str | Path) -> dict[str, Any]:
     try:
         results = json.loads(path.read_text())
     except FileNotFoundError:
-        raise DataError(f"report: no results file {path}") from None
+        raise DataError(f"results: no results file {path}") from None
     except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DataError(f"report: cannot read {path}: {exc}") from None
+        raise DataError(f"results: cannot read {path} ({exc}); rerun the run that wrote it") from None
     if not isinstance(results, dict) or results.get("format") != RESULTS_FORMAT:
-        raise DataError(f"report: {path} is not a minidepthcl results file")
+        raise DataError(f"results: {path} is not a minidepthcl results file")
     return results
 
 

@@ -80,10 +80,20 @@ def per_image_errors(
     ``task.eval`` (docs/design.md, "The CUDE protocol and metrics").
     """
     per_image: dict[str, list[np.ndarray]] = {name: [np.zeros(0)] for name in metrics.METRIC_NAMES}
+    done = 0
     for gt, pred in predict_test_set(model, task, device, batch_size, min_depth, max_depth, indices):
-        errors = metrics.depth_errors(
-            gt.double(), pred.double(), task.eval.min_depth, task.eval.max_depth, crop=task.eval.crop
-        )
+        try:
+            errors = metrics.depth_errors(
+                gt.double(), pred.double(), task.eval.min_depth, task.eval.max_depth, crop=task.eval.crop
+            )
+        except ValueError as exc:
+            if not str(exc).startswith("gt: "):
+                raise
+            # a GT image with no valid pixel (e.g. a real dataset's empty lidar frame) is the data's fault
+            raise DataError(
+                f"data: task {task.name!r}, test images {done}-{done + len(gt) - 1} of the split: {exc}"
+            ) from None
+        done += len(gt)
         for name in metrics.METRIC_NAMES:
             per_image[name].append(errors[name].cpu().numpy())
     return {name: np.concatenate(v) for name, v in per_image.items()}

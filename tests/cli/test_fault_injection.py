@@ -397,3 +397,12 @@ def test_asking_for_more_sequences_than_the_manifest_lists_is_refused(data_copy)
 
     with pytest.raises(DataError, match=r"lists 2 train sequences of vkitti2, 5 are asked for"):
         load_synthetic_task(data_copy, "vkitti2", "train", max_sequences=5)
+
+
+def test_a_corrupt_results_file_is_named_by_report_and_reproduce(tmp_path, capsys):
+    run = tmp_path / "runs" / "nct-seed0"
+    run.mkdir(parents=True)
+    (run / "results.json").write_text('{"format": ')
+    fails(capsys, ["report", str(run)], f"results: cannot read {run / 'results.json'}", "rerun the run")
+    out = ["reproduce", *SMOKE, "--methods", "nct", "--out", str(tmp_path / "runs")]
+    fails(capsys, out, f"results: cannot read {run / 'results.json'}")

@@ -44,6 +44,14 @@ def test_a_split_without_depth_is_a_named_data_error():
     assert model.training
 
 
+def test_a_gt_image_without_a_valid_pixel_is_a_named_data_error():
+    model = DepthPoseModel.from_config("smoke")
+    task = fake_task("kitti", 0, "test", n_seq=2)  # 2 x 4 triplets
+    task.depth[1, 2] = 0.0  # triplet (1, 2) of the index: test image 5 of the split
+    with pytest.raises(DataError, match=r"task 'kitti', test images 3-5 of the split: gt: image 2 has no valid"):
+        per_image_errors(model, task, batch_size=3)
+
+
 def test_eval_mode_restores_the_mode_on_the_way_out_error_or_not():
     model = DepthPoseModel.from_config("smoke").train()
     with eval_mode(model) as m:
