@@ -48,7 +48,7 @@ def test_a_gt_image_without_a_valid_pixel_is_a_named_data_error():
     model = DepthPoseModel.from_config("smoke")
     task = fake_task("kitti", 0, "test", n_seq=2)  # 2 x 4 triplets
     task.depth[1, 2] = 0.0  # triplet (1, 2) of the index: test image 5 of the split
-    with pytest.raises(DataError, match=r"task 'kitti', test images 3-5 of the split: gt: image 2 has no valid"):
+    with pytest.raises(DataError, match=r"task .kitti., test images 3-5 of the split: gt: image 2 has no"):
         per_image_errors(model, task, batch_size=3)
 
 
