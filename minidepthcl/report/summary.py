@@ -82,6 +82,7 @@ def build_results(
         "timings": raw.get("timings", {}),
         **({"distributed": raw["distributed"]} if "distributed" in raw else {}),
         **({"first_task_from": raw["first_task_from"]} if "first_task_from" in raw else {}),
+        **({"compiled": raw["compiled"]} if "compiled" in raw else {}),  # --compile: False = fell back
         **validation,
         **(extra or {}),
     }

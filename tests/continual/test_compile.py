@@ -10,6 +10,7 @@ from minidepthcl.config import build_config, to_dict
 from minidepthcl.continual.trainer import Trainer, config_change
 from minidepthcl.models import DepthPoseModel
 from minidepthcl.models.compiled import compile_networks, compiler_problem
+from minidepthcl.report.summary import build_results
 
 TASKS = ['data.tasks=["vkitti2","nyuv2"]', "train.epochs_per_task=1", "train.steps_per_epoch=2"]
 
@@ -48,6 +49,8 @@ def test_eager_fallback_gives_eager_numbers(tmp_path, monkeypatch, capsys):
     eager = _run(tmp_path / "eager")
     monkeypatch.setattr(torch, "compile", _no_compiler)
     fallback = _run(tmp_path / "fallback", "compile=true")
+    cfg = to_dict(build_config("smoke", "monodepthcl", sets=[*TASKS, "compile=true"]))
+    assert build_results(cfg, ["vkitti2", "nyuv2"], fallback)["compiled"] is False  # results.json says so
     assert fallback.pop("compiled") is False and "compiled" not in eager
     assert "torch.compile is unavailable here" in capsys.readouterr().err  # printed although quiet
     assert fallback["losses"] == eager["losses"] and fallback["matrices"] == eager["matrices"]
