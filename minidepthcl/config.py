@@ -163,6 +163,10 @@ class RunConfig:
     diagnostics: DiagnosticsConfig = field(default_factory=DiagnosticsConfig)
 
 
+#: Top-level keys that say how a run executes, not what it computes: never compared between configurations.
+EXECUTION_KEYS = ("device", "threads", "compile")
+
+
 def _method(name: str, **kw: Any) -> MethodConfig:
     return MethodConfig(name=name, **kw)
 

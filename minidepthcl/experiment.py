@@ -18,13 +18,13 @@ from typing import Any
 
 import torch
 
-from minidepthcl.config import RunConfig, from_dict, to_dict
+from minidepthcl.config import EXECUTION_KEYS, RunConfig, from_dict, to_dict
 from minidepthcl.continual import distributed
 from minidepthcl.continual.buffer import ReservoirBuffer
 from minidepthcl.continual.trainer import CHECKPOINT, Trainer, config_change
 from minidepthcl.data.synthetic import load_synthetic_task
 from minidepthcl.data.tasks import TaskSource
-from minidepthcl.errors import CheckpointError, ConfigError, DataError
+from minidepthcl.errors import CheckpointError, ConfigError, DataError, MiniDepthCLError
 from minidepthcl.io import (
     LOCK,
     atomic_write_bytes,
@@ -339,6 +339,57 @@ def read_results(path: str | Path) -> dict[str, Any]:
     return results
 
 
+#: Keys that never make two runs of one method different variants: what a comparison groups by (seed, buffer
+#: size), where the data lies, and how a run executed.
+_NOT_A_VARIANT = ("seed", "method.buffer_size", "data.root", *EXECUTION_KEYS)
+
+
+def _flat_config(config: dict[str, Any]) -> dict[str, Any]:
+    """Dotted keys of a saved config, completed with the defaults of its version (``from_dict``), so that a
+    key an older run did not save is not a difference."""
+    try:
+        config = to_dict(from_dict(config))
+    except MiniDepthCLError:  # e.g. a real dataset's root not on this machine: compare what was saved
+        pass
+    out: dict[str, Any] = {}
+
+    def walk(d: dict[str, Any], prefix: str) -> None:
+        for k, v in d.items():
+            if isinstance(v, dict):
+                walk(v, f"{prefix}{k}.")
+            else:
+                out[prefix + k] = v
+
+    walk(config, "")
+    return out
+
+
+def label_variants(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The runs (shallow copies), each run of a method whose configurations differ among them given a
+    ``variant`` naming the keys that differ and its values, e.g. ``"method.context_bn=train"``.
+
+    A comparison then keeps configurations of one method apart (its own row, paired with the others seed by
+    seed) instead of averaging them or refusing them: ``report`` over the runs of several ``--set`` values
+    is an ablation table. Seed, buffer size, data root and execution settings are never variants.
+    """
+    flat = [_flat_config(r["config"]) for r in runs]
+    out = [dict(r) for r in runs]
+    by_method: dict[str, list[int]] = {}
+    for i, r in enumerate(runs):
+        by_method.setdefault(r["method"], []).append(i)
+    for idx in by_method.values():
+        keys = sorted({k for i in idx for k in flat[i]} - set(_NOT_A_VARIANT))
+        varying = [k for k in keys if len({json.dumps(flat[i].get(k)) for i in idx}) > 1]
+        for i in idx:
+            if varying:
+                out[i]["variant"] = ", ".join(f"{k}={_value(flat[i].get(k))}" for k in varying)
+    return out
+
+
+def _value(v: Any) -> str:
+    return v if isinstance(v, str) else json.dumps(v)
+
+
 def write_comparison(
     runs: list[dict[str, Any]], out_dir: str | Path, notes: str = "", split: str = "test"
 ) -> str:
@@ -348,7 +399,7 @@ def write_comparison(
     paper's own numbers of a ``reproduce --experiment``. ``split="val"`` compares the runs' validation
     matrices instead (paired differences and teacher quality too), into ``comparison_val.md`` / ``.json``.
     """
-    runs = [split_view(r, split) for r in runs]
+    runs = [split_view(r, split) for r in label_variants(runs)]
     rows = tables.comparison_rows(runs)
     md = tables.comparison_table(rows)
     pairs = paired.paired_differences(runs)

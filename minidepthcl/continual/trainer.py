@@ -33,6 +33,7 @@ import torch
 from tqdm import tqdm
 
 from minidepthcl.config import (
+    EXECUTION_KEYS,
     MethodConfig,
     RunConfig,
     TrainConfig,
@@ -584,10 +585,6 @@ class Trainer:
         self.results = state["results"]
         self._loss_sums = state["loss_sums"]
         torch.set_rng_state(state["torch_rng"])
-
-
-#: Top-level keys that say how a run executes, not what it computes: never compared between configurations.
-EXECUTION_KEYS = ("device", "threads", "compile")
 
 
 def _comparable(config: dict[str, Any]) -> dict[str, Any]:

@@ -23,7 +23,7 @@ import numpy as np
 from minidepthcl.errors import DataError
 from minidepthcl.reference.metrics import LOWER_IS_BETTER
 from minidepthcl.report.summary import matrix
-from minidepthcl.report.tables import TABLE2_COLUMNS, table_rows_of
+from minidepthcl.report.tables import TABLE2_COLUMNS, base_label, table_rows_of
 
 #: The rows of Table 2 that are continual-learning methods (the bounds Joint and NCT are not compared).
 _BOUNDS = ("Joint", "NCT")
@@ -38,7 +38,7 @@ def _cl_cells(runs: list[dict[str, Any]]) -> dict[tuple[str, str], dict[int, dic
             continue
         buffer = str(cfg["method"]["buffer_size"])
         for label, model in table_rows_of(res):
-            if label in _BOUNDS:
+            if base_label(label) in _BOUNDS:
                 continue
             per_seed = out.setdefault((buffer, label), {})
             seed = int(cfg["seed"])
@@ -65,7 +65,7 @@ def paired_differences(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
         by_buffer.setdefault(buffer, []).append(label)
     rows = []
     for buffer in sorted(by_buffer, key=int):
-        labels = sorted(by_buffer[buffer], key=lambda name: (order.get(name, 9), name))
+        labels = sorted(by_buffer[buffer], key=lambda name: (order.get(base_label(name), 9), name))
         for a, b in combinations(labels, 2):
             A, B = cells_by_row[(buffer, a)], cells_by_row[(buffer, b)]
             seeds = sorted(set(A) & set(B))
@@ -151,7 +151,8 @@ def teacher_json(runs: list[dict[str, Any]], metric: str = "abs_rel") -> list[di
             cfg = res["config"]
             out.append(
                 {
-                    "run": f"{res['method']} buffer {cfg['method']['buffer_size']} seed {cfg['seed']}",
+                    "run": f"{res['method']} buffer {cfg['method']['buffer_size']} seed {cfg['seed']}"
+                    + (f" ({res['variant']})" if res.get("variant") else ""),
                     "metric": metric,
                     "context_minus_working": rows,
                     "worst_on_earlier": teacher_worse_on_earlier(res, metric),

@@ -90,7 +90,13 @@ def comparison_rows(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
             groups.setdefault((buffer, label), []).append(cells)
     order = {"Joint": 0, "NCT": 1, "ER": 2, "ContextDepth": 3, "MonoDepthCL": 4}
     keys = sorted(
-        groups, key=lambda k: (k[0] != "--", int(k[0]) if k[0].isdigit() else 0, order.get(k[1], 9), k[1])
+        groups,
+        key=lambda k: (
+            k[0] != "--",
+            int(k[0]) if k[0].isdigit() else 0,
+            order.get(base_label(k[1]), 9),
+            k[1],
+        ),
     )
     rows = []
     for key in keys:
@@ -104,17 +110,24 @@ def comparison_rows(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def table_rows_of(res: dict[str, Any]) -> list[tuple[str, str]]:
-    """Which rows of Table 2 a run gives, as (label, model): ER runs give ER and ContextDepth."""
+    """Which rows of Table 2 a run gives, as (label, model): ER runs give ER and ContextDepth. A run with a
+    ``variant`` (``experiment.label_variants``: one of several configurations of its method) has it in its
+    labels, e.g. ``"MonoDepthCL (method.context_bn=train)"``."""
     name = res["method"]
-    if name == "joint":
-        return [("Joint", "working")]
-    if name == "nct":
-        return [("NCT", "working")]
-    if name in ("er", "contextdepth"):
-        return [("ER", "working"), ("ContextDepth", "context")]
-    if name == "monodepthcl":
-        return [("MonoDepthCL", "working")]
-    return [(name, res["report_model"])]
+    rows = {
+        "joint": [("Joint", "working")],
+        "nct": [("NCT", "working")],
+        "er": [("ER", "working"), ("ContextDepth", "context")],
+        "contextdepth": [("ER", "working"), ("ContextDepth", "context")],
+        "monodepthcl": [("MonoDepthCL", "working")],
+    }.get(name, [(name, res["report_model"])])
+    variant = res.get("variant")
+    return [(f"{label} ({variant})", model) for label, model in rows] if variant else rows
+
+
+def base_label(label: str) -> str:
+    """``"MonoDepthCL (method.context_bn=train)"`` -> ``"MonoDepthCL"``: the method of a (variant) label."""
+    return label.split(" (", 1)[0]
 
 
 def comparison_table(rows: list[dict[str, Any]]) -> str:

@@ -21,9 +21,11 @@ def _rows(A: np.ndarray) -> list[list[dict[str, float]]]:
     return [[{m: float(A[i, j]) for m in METRIC_NAMES} for j in range(A.shape[1])] for i in range(A.shape[0])]
 
 
-def _results(method: str, seed: int, working: np.ndarray, context: np.ndarray | None = None, buffer=10):
+def _results(
+    method: str, seed: int, working: np.ndarray, context: np.ndarray | None = None, buffer=10, **method_keys
+):
     replay = method != "nct"
-    method_cfg = {"name": method, "joint": False, "replay": replay, "buffer_size": buffer}
+    method_cfg = {"name": method, "joint": False, "replay": replay, "buffer_size": buffer, **method_keys}
     method_cfg["report"] = "working"
     config = {"seed": seed, "method": method_cfg}
     matrices = {"working": _rows(working)}
@@ -112,3 +114,23 @@ def test_write_comparison_has_both_sections(tmp_path):
     doc = json.loads((tmp_path / "comparison.json").read_text())
     assert doc["paired"][0]["cells"]["final/abs_rel"]["diffs"] == pytest.approx([-0.01, -0.01])
     assert doc["teacher_quality"][0]["worst_on_earlier"] == pytest.approx(0.01)
+
+
+def test_configurations_of_one_method_are_variants_with_their_own_rows_and_pairs(tmp_path):
+    A = _lower_triangular(0.3, 0.2)
+    runs = [_results("er", s, A, A + 0.01) for s in (0, 1)]
+    runs += [_results("monodepthcl", s, A + 0.02, A, context_bn="eval") for s in (0, 1)]
+    runs += [_results("monodepthcl", s, A - 0.01, A, context_bn="train", stc_pass="memory") for s in (0, 1)]
+    for r, s in zip(runs[:2], (0, 1)):  # execution settings never make a variant
+        r["config"]["threads"] = 1 + s
+    write_comparison(runs, tmp_path)
+    md = (tmp_path / "comparison.md").read_text()
+    eval_bn = "MonoDepthCL (method.context_bn=eval, method.stc_pass=shared)"
+    train_bn = "MonoDepthCL (method.context_bn=train, method.stc_pass=memory)"
+    assert f"| 10 | {eval_bn} | 2 |" in md and f"| 10 | {train_bn} | 2 |" in md and "| 10 | ER | 2 |" in md
+    doc = json.loads((tmp_path / "comparison.json").read_text())
+    pairs = {(p["a"], p["b"]): p for p in doc["paired"]}
+    assert pairs[(eval_bn, train_bn)]["cells"]["final/abs_rel"]["diffs"] == pytest.approx([0.03, 0.03])
+    assert pairs[("ER", train_bn)]["seeds"] == [0, 1]
+    assert f"| monodepthcl buffer 10 seed 1 ({train_bn[13:-1]}) |" in md  # teacher lines name the variant
+    assert "ER (" not in md  # one configuration of ER: no variant label
