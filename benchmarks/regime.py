@@ -23,10 +23,10 @@ TINY_BUFFERS = (50, 200, 500)
 
 
 def proposal_table() -> str:
-    """paper | tiny today | the ``tiny-paper-regime`` proposal, with each ratio to the paper's."""
+    """paper | tiny today | the ``tiny-paper-regime`` preset, with each ratio to the paper's."""
     tiny = regime_of(build_config("tiny", "monodepthcl"), TINY_BUFFERS)
     prop = regime_of(build_config("tiny-paper-regime", "monodepthcl"), PROPOSAL_BUFFERS)
-    lines = [regime_table({"paper": PAPER, "tiny today": tiny, "tiny-paper-regime (proposal)": prop}), ""]
+    lines = [regime_table({"paper": PAPER, "tiny today": tiny, "tiny-paper-regime": prop}), ""]
     lines.append("| ratio to the paper's | tiny today | tiny-paper-regime |")
     lines.append("|---|---|---|")
     rt, rp = ratios_to_paper(tiny), ratios_to_paper(prop)

@@ -224,16 +224,17 @@ def _preset_tiny() -> dict[str, Any]:
 
 
 def _preset_tiny_paper_regime() -> dict[str, Any]:
-    # A PROPOSAL (issue 20), not yet the tiny default: the tiny recipe in the paper's replay regime, chosen by
-    # ratios, not yet by validation runs (docs/regime.md; `python benchmarks/regime.py --proposal` prints
-    # the table). 18 training sequences per task (tiny's 12 plus 6: the first 12 files are tiny's) for 8
-    # epochs keep tiny's 504 steps per task; a buffer of 8 (≈ paper 200) holds 0.40 % of the training data
-    # (paper 0.42 %) and replays each slot 504 times per task (paper 1,200); nu = 1 gives 504 context-model
-    # updates per task (paper 1,500) at the paper's time constant of 0.67 of a task.
+    # The tiny recipe in the paper's replay regime (issue 20, docs/regime.md; `python benchmarks/regime.py
+    # --proposal` prints the table). 18 training sequences per task (tiny's 12 plus 6: the first 12 files are
+    # tiny's) for 8 epochs keep tiny's 504 steps per task; a buffer of 8 (≈ paper 200) holds 0.40 % of the
+    # training data (paper 0.42 %) and replays each slot 504 times per task (paper 1,200); nu = 1 gives 504
+    # context-model updates per task (paper 1,500). The EMA horizon is 0.1 of a task, not the paper's 0.67:
+    # chosen on validation (docs/regime.md, 2026-12-23) because this student is still improving fast at the
+    # end of a task, and at 0.67 its teacher lags it by up to 0.049 abs_rel on earlier tasks (0.1: <= 0.004).
     p = _preset_tiny()
     p["data"] = {**p["data"], "n_train_sequences": 18}
     p["train"] = {**p["train"], "epochs_per_task": 8}
-    p["method"] = {**p["method"], "buffer_size": 8, "nu": 1.0}
+    p["method"] = {**p["method"], "buffer_size": 8, "nu": 1.0, "ema_horizon": 0.1}
     return p
 
 

@@ -35,7 +35,7 @@ def test_tiny_today():
     assert r.paper_equivalent(200) == pytest.approx(200 / 1344 * 48_000)
 
 
-def test_the_proposal_is_within_3x_of_the_paper_but_at_buffer_50():
+def test_the_regime_is_within_3x_of_the_paper_but_at_buffer_50_and_the_horizon():
     cfg = build_config("tiny-paper-regime", "er")
     assert cfg.method.buffer_size == 8 and cfg.model == build_config("tiny").model  # tiny's networks
     r = regime_of(cfg, (2, 8, 21))
@@ -44,10 +44,13 @@ def test_the_proposal_is_within_3x_of_the_paper_but_at_buffer_50():
     assert r.buffer_share(8) == 8 / 2016 and r.replays_per_slot(8) == 504
     assert r.replays_per_slot(2) == 504  # a memory batch is the whole buffer: one replay per step at most
     assert r.replays_per_slot(21) == 504 * 8 / 21
-    assert r.ema_updates == 504 and r.alpha == pytest.approx(1 - 1 / (0.67 * 504))
+    assert r.ema_updates == 504 and r.alpha == pytest.approx(1 - 1 / (0.1 * 504))
     ratios = ratios_to_paper(r)
-    assert all(1 / 3 <= v <= 3 for k, v in ratios.items() if k != "replays@50"), ratios
+    exceptions = ("replays@50", "ema_horizon")
+    assert all(1 / 3 <= v <= 3 for k, v in ratios.items() if k not in exceptions), ratios
     assert ratios["replays@50"] == pytest.approx(504 / 4800)  # needs >= 1,600 steps per task
+    # chosen on validation by the teacher's lag behind a student that is still learning (docs/regime.md)
+    assert ratios["ema_horizon"] == pytest.approx(0.1 / (20_000 / 30_000))
 
 
 def test_steps_match_a_trainer(tmp_path):
