@@ -231,10 +231,13 @@ def _preset_tiny_paper_regime() -> dict[str, Any]:
     # context-model updates per task (paper 1,500). The EMA horizon is 0.1 of a task, not the paper's 0.67:
     # chosen on validation (docs/regime.md, 2026-12-23) because this student is still improving fast at the
     # end of a task, and at 0.67 its teacher lags it by up to 0.049 abs_rel on earlier tasks (0.1: <= 0.004).
+    # The STC's working-model targets come from the authors' memory-only pass (errata 29): validation did
+    # not show it hurts beyond seed noise; their context-model BatchNorm in train mode (errata 27) did, so
+    # that stays "eval". stc_pass changes nothing for methods without the STC (beta = 0).
     p = _preset_tiny()
     p["data"] = {**p["data"], "n_train_sequences": 18}
     p["train"] = {**p["train"], "epochs_per_task": 8}
-    p["method"] = {**p["method"], "buffer_size": 8, "nu": 1.0, "ema_horizon": 0.1}
+    p["method"] = {**p["method"], "buffer_size": 8, "nu": 1.0, "ema_horizon": 0.1, "stc_pass": "memory"}
     return p
 
 

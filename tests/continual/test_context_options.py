@@ -193,6 +193,8 @@ def test_config_values_are_named_and_first_task_sharing():
         return to_dict(build_config("smoke", method, sets=list(sets)))
 
     assert build_config("tiny", "monodepthcl").method.context_bn == "eval"  # today's default, for now
+    regime = build_config("tiny-paper-regime", "monodepthcl").method  # chosen on validation (docs/regime.md)
+    assert (regime.context_bn, regime.stc_pass, regime.ema_horizon) == ("eval", "memory", 0.1)
     assert shares_first_task(
         cfg("er", "method.context_bn=train"), cfg("monodepthcl", "method.context_bn=train")
     )
@@ -203,3 +205,17 @@ def test_config_values_are_named_and_first_task_sharing():
     assert shares_first_task(
         cfg("er", "method.stc_pass=memory"), cfg("monodepthcl-nocrop", "method.stc_pass=shared")
     )
+
+
+def test_stc_pass_memory_changes_nothing_without_the_stc(tmp_path):
+    # tiny-paper-regime sets stc_pass=memory for every method: ER (beta = 0) must train bit for bit as with
+    # the shared pass, so its runs and ContextDepth are those of the default (docs/regime.md).
+    runs = {}
+    for mode in ("shared", "memory"):
+        trainer = _trainer(tmp_path / mode, "er", f"method.stc_pass={mode}")
+        trainer.run()
+        state = {k: v.clone() for k, v in trainer.working.state_dict().items()}
+        runs[mode] = (trainer.results["matrices"], trainer.results["losses"], state)
+    assert runs["shared"][:2] == runs["memory"][:2]
+    for k, v in runs["shared"][2].items():
+        assert torch.equal(v, runs["memory"][2][k]), k
