@@ -167,6 +167,19 @@ class RunConfig:
 EXECUTION_KEYS = ("device", "threads", "compile")
 
 
+def without_inert_keys(config: dict[str, Any]) -> dict[str, Any]:
+    """A saved config (``to_dict``) without the method keys that cannot change its run, for comparing runs.
+
+    ``method.stc_pass`` selects how the STC's targets are computed; without the STC (``beta`` 0: NCT, Joint,
+    ER) no pass runs and no random stream is drawn either way, so an ER run is the same run under both
+    values (``tests/continual/test_context_options.py`` trains both and compares every number and weight).
+    """
+    method = config.get("method")
+    if not isinstance(method, dict) or method.get("beta", 0) > 0 or "stc_pass" not in method:
+        return config
+    return {**config, "method": {k: v for k, v in method.items() if k != "stc_pass"}}
+
+
 def _method(name: str, **kw: Any) -> MethodConfig:
     return MethodConfig(name=name, **kw)
 

@@ -18,7 +18,8 @@ from typing import Any
 
 import torch
 
-from minidepthcl.config import EXECUTION_KEYS, RunConfig, from_dict, to_dict
+from minidepthcl import paper_tables
+from minidepthcl.config import EXECUTION_KEYS, RunConfig, from_dict, to_dict, without_inert_keys
 from minidepthcl.continual import distributed
 from minidepthcl.continual.buffer import ReservoirBuffer
 from minidepthcl.continual.trainer import CHECKPOINT, Trainer, config_change
@@ -351,6 +352,7 @@ def _flat_config(config: dict[str, Any]) -> dict[str, Any]:
         config = to_dict(from_dict(config))
     except MiniDepthCLError:  # e.g. a real dataset's root not on this machine: compare what was saved
         pass
+    config = without_inert_keys(config)  # an ER run is the same under either stc_pass: not a variant
     out: dict[str, Any] = {}
 
     def walk(d: dict[str, Any], prefix: str) -> None:
@@ -386,6 +388,19 @@ def label_variants(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
+def label_buffers(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The runs (shallow copies), each replay run given a ``buffer_label`` (``"8 (≈ paper 200)"``,
+    :func:`paper_tables.run_buffer_label`) that the comparison tables print in their buffer column."""
+    out = [dict(r) for r in runs]
+    for r in out:
+        if r["config"]["method"]["replay"]:
+            try:
+                r["buffer_label"] = paper_tables.run_buffer_label(from_dict(r["config"]))
+            except MiniDepthCLError:  # e.g. a real dataset's root not on this machine: the count alone,
+                pass  # which is the paper's own size for real data anyway
+    return out
+
+
 def _value(v: Any) -> str:
     return v if isinstance(v, str) else json.dumps(v)
 
@@ -399,7 +414,7 @@ def write_comparison(
     paper's own numbers of a ``reproduce --experiment``. ``split="val"`` compares the runs' validation
     matrices instead (paired differences and teacher quality too), into ``comparison_val.md`` / ``.json``.
     """
-    runs = [split_view(r, split) for r in label_variants(runs)]
+    runs = [split_view(r, split) for r in label_buffers(label_variants(runs))]
     rows = tables.comparison_rows(runs)
     md = tables.comparison_table(rows)
     pairs = paired.paired_differences(runs)

@@ -16,6 +16,8 @@ from minidepthcl.errors import ConfigError
 
 #: Supplementary: "we fix the training set size to 12,000 images ... for each task".
 PAPER_TRAIN_SAMPLES_PER_TASK = 12_000
+#: The buffer sizes of the paper's Table 2.
+PAPER_BUFFERS = (50, 200, 500)
 
 
 @dataclass(frozen=True)
@@ -157,6 +159,22 @@ def buffer_label(size: int, paper_size: int | str) -> str:
     """``"6 (≈ paper 200)"``: a buffer as a count and as the paper's equivalent (``"50, 200"`` where one count
     stands for several of the paper's sizes), for every table."""
     return f"{size} (≈ paper {paper_size})"
+
+
+def run_buffer_label(cfg: RunConfig) -> str:
+    """The buffer of a run as a count and as the paper's equivalent, for report tables.
+
+    ``"8 (≈ paper 200)"`` where :func:`equivalent_buffer` maps one of the paper's sizes to this count, else
+    the unrounded equivalent (``"200 (≈ paper 7,143)"`` for ``tiny``'s 1,344 samples); real data holds the
+    paper's own sizes, so its label is the count alone.
+    """
+    size, n = cfg.method.buffer_size, training_samples(cfg)
+    if n is None:
+        return str(size)
+    sizes = [p for p in PAPER_BUFFERS if equivalent_buffer(p, cfg) == size]
+    if sizes:
+        return buffer_label(size, ", ".join(map(str, sizes)))
+    return buffer_label(size, f"{size * PAPER_TRAIN_SAMPLES_PER_TASK * len(cfg.data.tasks) / n:,.0f}")
 
 
 def paper_table(name: str) -> str:

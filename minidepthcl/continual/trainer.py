@@ -40,6 +40,7 @@ from minidepthcl.config import (
     config_differences,
     to_dict,
     upgrade_saved,
+    without_inert_keys,
 )
 from minidepthcl.continual import distributed
 from minidepthcl.continual.buffer import ReservoirBuffer
@@ -589,9 +590,10 @@ class Trainer:
 
 def _comparable(config: dict[str, Any]) -> dict[str, Any]:
     """The parts of a config that must match for a resume: all but :data:`EXECUTION_KEYS`, which may change
-    (they change the rounding, not the computation: docs/guarantees.md); keys moved since the config was
-    saved at their new place (``config.upgrade_saved``)."""
-    return {k: v for k, v in upgrade_saved(config).items() if k not in EXECUTION_KEYS}
+    (they change the rounding, not the computation: docs/guarantees.md), and the method keys that cannot
+    change the run (``config.without_inert_keys``); keys moved since the config was saved at their new place
+    (``config.upgrade_saved``)."""
+    return {k: v for k, v in without_inert_keys(upgrade_saved(config)).items() if k not in EXECUTION_KEYS}
 
 
 def config_change(saved: dict[str, Any], current: dict[str, Any]) -> str | None:

@@ -23,7 +23,7 @@ import numpy as np
 from minidepthcl.errors import DataError
 from minidepthcl.reference.metrics import LOWER_IS_BETTER
 from minidepthcl.report.summary import matrix
-from minidepthcl.report.tables import TABLE2_COLUMNS, base_label, table_rows_of
+from minidepthcl.report.tables import TABLE2_COLUMNS, base_label, buffer_of, table_rows_of
 
 #: The rows of Table 2 that are continual-learning methods (the bounds Joint and NCT are not compared).
 _BOUNDS = ("Joint", "NCT")
@@ -36,7 +36,7 @@ def _cl_cells(runs: list[dict[str, Any]]) -> dict[tuple[str, str], dict[int, dic
         cfg = res["config"]
         if not cfg["method"]["replay"]:
             continue
-        buffer = str(cfg["method"]["buffer_size"])
+        buffer = buffer_of(res)
         for label, model in table_rows_of(res):
             if base_label(label) in _BOUNDS:
                 continue
@@ -59,6 +59,7 @@ def paired_differences(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     metric's direction). Rows follow the order of :func:`minidepthcl.report.tables.comparison_rows`.
     """
     cells_by_row = _cl_cells(runs)
+    label_of = {buffer_of(r): r.get("buffer_label", buffer_of(r)) for r in reversed(runs)}
     order = {"ER": 0, "ContextDepth": 1, "MonoDepthCL": 2}
     by_buffer: dict[str, list[str]] = {}
     for buffer, label in cells_by_row:
@@ -85,7 +86,16 @@ def paired_differences(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
                     "std": float(d.std()),
                     "a_better": int(better.sum()),
                 }
-            rows.append({"buffer": buffer, "a": a, "b": b, "seeds": seeds, "cells": cells})
+            rows.append(
+                {
+                    "buffer": buffer,
+                    "buffer_label": label_of[buffer],
+                    "a": a,
+                    "b": b,
+                    "seeds": seeds,
+                    "cells": cells,
+                }
+            )
     return rows
 
 
@@ -108,7 +118,7 @@ def paired_table(rows: list[dict[str, Any]], metric: str = "abs_rel") -> str:
         final = r["cells"][("final", metric)]
         wins = "--" if final is None else f"{final['a_better']}/{len(r['seeds'])}"
         lines.append(
-            f"| {r['buffer']} | {r['a']} - {r['b']} | {', '.join(map(str, r['seeds']))} | "
+            f"| {r['buffer_label']} | {r['a']} - {r['b']} | {', '.join(map(str, r['seeds']))} | "
             + " | ".join(out)
             + f" | {wins} |"
         )
@@ -148,10 +158,10 @@ def teacher_json(runs: list[dict[str, Any]], metric: str = "abs_rel") -> list[di
     for res in runs:
         rows = teacher_quality(res, metric)
         if rows is not None:
-            cfg = res["config"]
+            buffer = res.get("buffer_label", buffer_of(res))
             out.append(
                 {
-                    "run": f"{res['method']} buffer {cfg['method']['buffer_size']} seed {cfg['seed']}"
+                    "run": f"{res['method']} buffer {buffer} seed {res['config']['seed']}"
                     + (f" ({res['variant']})" if res.get("variant") else ""),
                     "metric": metric,
                     "context_minus_working": rows,
@@ -185,7 +195,7 @@ def paired_json(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """JSON-ready form of :func:`paired_differences` (cell keys ``"summary/metric"``)."""
     return [
         {
-            **{k: r[k] for k in ("buffer", "a", "b", "seeds")},
+            **{k: r[k] for k in ("buffer", "buffer_label", "a", "b", "seeds")},
             "cells": {f"{s}/{m}": c for (s, m), c in r["cells"].items()},
         }
         for r in rows

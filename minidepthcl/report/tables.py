@@ -72,16 +72,25 @@ def run_table(results: dict[str, Any]) -> str:
     return "\n".join(out) + "\n"
 
 
+def buffer_of(res: dict[str, Any]) -> str:
+    """The buffer size of a run as the key of its comparison rows: the count, or ``"--"`` without replay."""
+    method = res["config"]["method"]
+    return str(method["buffer_size"]) if method["replay"] else "--"
+
+
 def comparison_rows(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Group results by (buffer, method label) over seeds; ER runs also give the ContextDepth row.
 
-    Returns rows ``{"buffer", "method", "n_seeds", "cells": {(summary, metric): (mean, std)}}`` in the
-    paper's order: Joint, NCT, then per buffer ER, ContextDepth, MonoDepthCL (and ablations).
+    Returns rows ``{"buffer", "buffer_label", "method", "n_seeds", "cells": {(summary, metric): (mean,
+    std)}}`` in the paper's order: Joint, NCT, then per buffer ER, ContextDepth, MonoDepthCL (and
+    ablations). ``buffer`` is the count; ``buffer_label`` what the table prints, a run's own
+    ``buffer_label`` where it has one (``"8 (≈ paper 200)"``, ``experiment.label_buffers``).
     """
     groups: dict[tuple[str, str], list[dict[str, float | None]]] = {}
+    labels_of: dict[str, str] = {}
     for res in runs:
-        cfg = res["config"]["method"]
-        buffer = str(cfg["buffer_size"]) if cfg["replay"] else "--"
+        buffer = buffer_of(res)
+        labels_of.setdefault(buffer, res.get("buffer_label", buffer))
         labels = table_rows_of(res)
         for label, model in labels:
             cells = {}
@@ -105,7 +114,15 @@ def comparison_rows(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
         for col in TABLE2_COLUMNS:
             vals = np.array([c[col] for c in seeds if c[col] is not None], dtype=float)
             cells[col] = (float(vals.mean()), float(vals.std())) if len(vals) else (None, None)
-        rows.append({"buffer": key[0], "method": key[1], "n_seeds": len(seeds), "cells": cells})
+        rows.append(
+            {
+                "buffer": key[0],
+                "buffer_label": labels_of[key[0]],
+                "method": key[1],
+                "n_seeds": len(seeds),
+                "cells": cells,
+            }
+        )
     return rows
 
 
@@ -143,7 +160,7 @@ def comparison_table(rows: list[dict[str, Any]]) -> str:
             cells.append(
                 "--" if mean is None else (f"{mean:.3f} ± {std:.3f}" if r["n_seeds"] > 1 else f"{mean:.3f}")
             )
-        lines.append(f"| {r['buffer']} | {r['method']} | {r['n_seeds']} | " + " | ".join(cells) + " |")
+        lines.append(f"| {r['buffer_label']} | {r['method']} | {r['n_seeds']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -151,7 +168,7 @@ def comparison_json(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """JSON-ready form of :func:`comparison_rows`."""
     return [
         {
-            **{k: r[k] for k in ("buffer", "method", "n_seeds")},
+            **{k: r[k] for k in ("buffer", "buffer_label", "method", "n_seeds")},
             "cells": {
                 f"{s}/{m}": {"mean": r["cells"][(s, m)][0], "std": r["cells"][(s, m)][1]}
                 for s, m in TABLE2_COLUMNS

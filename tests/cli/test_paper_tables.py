@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from minidepthcl import cli, experiment, paper_tables
@@ -23,12 +25,63 @@ def test_equivalent_buffer_keeps_the_paper_share_hand_derived():
     assert paper_tables.buffer_label(6, 200) == "6 (≈ paper 200)"
 
 
+def test_run_buffer_label_names_the_paper_size_or_its_unrounded_equivalent():
+    regime = build_config("tiny-paper-regime", "er")  # 4 x 18 x 28 = 2016 samples: 50, 200, 500 -> 2, 8, 21
+    labels = [
+        paper_tables.run_buffer_label(
+            build_config("tiny-paper-regime", "er", sets=[f"method.buffer_size={b}"])
+        )
+        for b in (2, 8, 21)
+    ]
+    assert labels == ["2 (≈ paper 50)", "8 (≈ paper 200)", "21 (≈ paper 500)"]
+    assert paper_tables.run_buffer_label(regime) == "8 (≈ paper 200)"  # the preset's own buffer
+    # tiny's buffer 200 is no paper size: 200 / 1344 x 48,000 = 7142.9.
+    assert paper_tables.run_buffer_label(build_config("tiny", "er")) == "200 (≈ paper 7,143)"
+    # smoke: 4 x 2 x 4 = 32 samples, every paper size rounds to 1 slot.
+    assert (
+        paper_tables.run_buffer_label(build_config("smoke", "er", sets=["method.buffer_size=1"]))
+        == "1 (≈ paper 50, 200, 500)"
+    )
+
+
+def test_report_tables_print_the_buffer_as_count_and_paper_equivalent(tmp_path):
+    """``write_comparison`` labels the buffer column (and the paired and teacher lines) from the run configs;
+    the JSON keeps the count as the key and adds the label."""
+    from minidepthcl.config import to_dict
+    from minidepthcl.reference.metrics import METRIC_NAMES
+    from minidepthcl.report.summary import build_results
+
+    cells = [[{m: 0.3 for m in METRIC_NAMES}] * 4] * 4
+    runs = []
+    for method in ("er", "monodepthcl"):
+        cfg = to_dict(build_config("tiny-paper-regime", method, sets=["method.buffer_size=21"]))
+        runs.append(
+            build_results(cfg, list(cfg["data"]["tasks"]), {"matrices": {"working": cells, "context": cells}})
+        )
+    md = experiment.write_comparison(runs, tmp_path)
+    assert "| 21 (≈ paper 500) | ER | 1 |" in md and "| 21 (≈ paper 500) | MonoDepthCL | 1 |" in md
+    full = (tmp_path / "comparison.md").read_text()
+    assert "| 21 (≈ paper 500) | ER - MonoDepthCL | 0 |" in full
+    assert "| er buffer 21 (≈ paper 500) seed 0 |" in full
+    doc = json.loads((tmp_path / "comparison.json").read_text())
+    assert {(r["buffer"], r["buffer_label"]) for r in doc["rows"]} == {("21", "21 (≈ paper 500)")}
+    assert doc["paired"][0]["buffer"] == "21"
+
+
 def test_real_data_uses_the_paper_sizes():
     real = [{"domain": "kitti", "root": "/nowhere", "train_split": "a.txt", "test_split": "b.txt"}]
     cfg = build_config("tiny", "er")
     cfg.data.real = real
     assert paper_tables.training_samples(cfg) is None
     assert paper_tables.equivalent_buffer(200, cfg) == 200
+    assert paper_tables.run_buffer_label(cfg) == "200"
+    from minidepthcl.config import to_dict
+
+    saved = {"method": "er", "config": to_dict(cfg)}
+    assert experiment.label_buffers([saved])[0]["buffer_label"] == "200"
+    # A saved config that no longer validates here keeps the bare count rather than failing the report.
+    saved["config"]["data"]["real"][0]["domain"] = "mars"
+    assert "buffer_label" not in experiment.label_buffers([saved])[0]
 
 
 def test_registry_is_consistent_with_the_methods_and_the_comparison_rows():

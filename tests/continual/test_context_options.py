@@ -219,3 +219,24 @@ def test_stc_pass_memory_changes_nothing_without_the_stc(tmp_path):
     assert runs["shared"][:2] == runs["memory"][:2]
     for k, v in runs["shared"][2].items():
         assert torch.equal(v, runs["memory"][2][k]), k
+
+
+def test_a_run_without_the_stc_is_the_same_run_under_either_stc_pass():
+    # ... so reproduce reuses it for either value and report does not split it into variants; with the STC
+    # on, the two values are two configurations.
+    from minidepthcl.continual.trainer import config_change
+    from minidepthcl.experiment import label_variants
+
+    def cfg(method, mode):
+        return to_dict(build_config("smoke", method, sets=[*TASKS, f"method.stc_pass={mode}"]))
+
+    for method in ("er", "nct", "joint"):
+        assert config_change(cfg(method, "shared"), cfg(method, "memory")) is None, method
+    assert config_change(cfg("monodepthcl", "shared"), cfg("monodepthcl", "memory")) == (
+        "method.stc_pass is 'shared' there, 'memory' now"
+    )
+    runs = [
+        {"method": m, "config": cfg(m, mode)} for m in ("er", "monodepthcl") for mode in ("shared", "memory")
+    ]
+    variants = [r.get("variant") for r in label_variants(runs)]
+    assert variants == [None, None, "method.stc_pass=shared", "method.stc_pass=memory"]

@@ -109,8 +109,8 @@ def test_write_comparison_has_both_sections(tmp_path):
     runs += [_results("monodepthcl", s, A, A) for s in (0, 1)]
     write_comparison(runs, tmp_path)
     md = (tmp_path / "comparison.md").read_text()
-    assert "## Paired differences" in md and "| 10 | ER - MonoDepthCL | 0, 1 |" in md
-    assert "## Teacher quality" in md and "| er buffer 10 seed 1 |" in md
+    assert "## Paired differences" in md and "| 10 (≈ paper 357) | ER - MonoDepthCL | 0, 1 |" in md
+    assert "## Teacher quality" in md and "| er buffer 10 (≈ paper 357) seed 1 |" in md
     doc = json.loads((tmp_path / "comparison.json").read_text())
     assert doc["paired"][0]["cells"]["final/abs_rel"]["diffs"] == pytest.approx([-0.01, -0.01])
     assert doc["teacher_quality"][0]["worst_on_earlier"] == pytest.approx(0.01)
@@ -119,18 +119,32 @@ def test_write_comparison_has_both_sections(tmp_path):
 def test_configurations_of_one_method_are_variants_with_their_own_rows_and_pairs(tmp_path):
     A = _lower_triangular(0.3, 0.2)
     runs = [_results("er", s, A, A + 0.01) for s in (0, 1)]
-    runs += [_results("monodepthcl", s, A + 0.02, A, context_bn="eval") for s in (0, 1)]
-    runs += [_results("monodepthcl", s, A - 0.01, A, context_bn="train", stc_pass="memory") for s in (0, 1)]
+    runs += [
+        _results("monodepthcl", s, A + 0.02, A, context_bn="eval", beta=0.1, context_model=True)
+        for s in (0, 1)
+    ]
+    runs += [
+        _results(
+            "monodepthcl", s, A - 0.01, A, context_bn="train", stc_pass="memory", beta=0.1, context_model=True
+        )
+        for s in (0, 1)
+    ]
     for r, s in zip(runs[:2], (0, 1)):  # execution settings never make a variant
         r["config"]["threads"] = 1 + s
     write_comparison(runs, tmp_path)
     md = (tmp_path / "comparison.md").read_text()
     eval_bn = "MonoDepthCL (method.context_bn=eval, method.stc_pass=shared)"
     train_bn = "MonoDepthCL (method.context_bn=train, method.stc_pass=memory)"
-    assert f"| 10 | {eval_bn} | 2 |" in md and f"| 10 | {train_bn} | 2 |" in md and "| 10 | ER | 2 |" in md
+    assert (
+        f"| 10 (≈ paper 357) | {eval_bn} | 2 |" in md
+        and f"| 10 (≈ paper 357) | {train_bn} | 2 |" in md
+        and "| 10 (≈ paper 357) | ER | 2 |" in md
+    )
     doc = json.loads((tmp_path / "comparison.json").read_text())
     pairs = {(p["a"], p["b"]): p for p in doc["paired"]}
     assert pairs[(eval_bn, train_bn)]["cells"]["final/abs_rel"]["diffs"] == pytest.approx([0.03, 0.03])
     assert pairs[("ER", train_bn)]["seeds"] == [0, 1]
-    assert f"| monodepthcl buffer 10 seed 1 ({train_bn[13:-1]}) |" in md  # teacher lines name the variant
+    assert (
+        f"| monodepthcl buffer 10 (≈ paper 357) seed 1 ({train_bn[13:-1]}) |" in md
+    )  # teacher lines name the variant
     assert "ER (" not in md  # one configuration of ER: no variant label
