@@ -3,7 +3,7 @@ per slot, context-model updates and EMA lag (``minidepthcl.regime``).
 
     python benchmarks/regime.py --preset tiny --buffers 50 200           # paper | this configuration
     python benchmarks/regime.py --preset tiny --set method.nu=1.0
-    python benchmarks/regime.py --proposal                              # paper | tiny | tiny-paper-regime
+    python benchmarks/regime.py --presets                               # paper | tiny | tiny-paper-regime
 
 Nothing is trained or rendered: the numbers follow from the configuration (``--set`` as for ``train``).
 """
@@ -15,21 +15,20 @@ import sys
 
 from minidepthcl.config import build_config
 from minidepthcl.errors import MiniDepthCLError
+from minidepthcl.paper_tables import PAPER_BUFFERS, equivalent_buffer
 from minidepthcl.regime import PAPER, ratios_to_paper, regime_of, regime_table
 
-#: The proposal's buffers, ≈ paper 50 / 200 / 500 by share of the training data (docs/regime.md).
-PROPOSAL_BUFFERS = (2, 8, 21)
-TINY_BUFFERS = (50, 200, 500)
 
-
-def proposal_table() -> str:
-    """paper | tiny today | the ``tiny-paper-regime`` preset, with each ratio to the paper's."""
-    tiny = regime_of(build_config("tiny", "monodepthcl"), TINY_BUFFERS)
-    prop = regime_of(build_config("tiny-paper-regime", "monodepthcl"), PROPOSAL_BUFFERS)
-    lines = [regime_table({"paper": PAPER, "tiny today": tiny, "tiny-paper-regime": prop}), ""]
-    lines.append("| ratio to the paper's | tiny today | tiny-paper-regime |")
+def presets_table() -> str:
+    """paper | ``tiny`` at the paper's literal buffer counts | ``tiny-paper-regime`` at the paper's buffers
+    translated by share of the training data (2 / 8 / 21), with each ratio to the paper's."""
+    tiny = regime_of(build_config("tiny", "monodepthcl"), PAPER_BUFFERS)
+    cfg = build_config("tiny-paper-regime", "monodepthcl")
+    regime = regime_of(cfg, tuple(equivalent_buffer(p, cfg) for p in PAPER_BUFFERS))
+    lines = [regime_table({"paper": PAPER, "tiny": tiny, "tiny-paper-regime": regime}), ""]
+    lines.append("| ratio to the paper's | tiny | tiny-paper-regime |")
     lines.append("|---|---|---|")
-    rt, rp = ratios_to_paper(tiny), ratios_to_paper(prop)
+    rt, rp = ratios_to_paper(tiny), ratios_to_paper(regime)
     lines += [f"| {k} | {rt[k]:.2f} | {rp[k]:.2f} |" for k in rp]
     return "\n".join(lines) + "\n"
 
@@ -40,11 +39,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--method", default="monodepthcl")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--buffers", type=int, nargs="+", help="buffer sizes (default: the config's)")
-    p.add_argument("--proposal", action="store_true", help="paper | tiny today | tiny-paper-regime")
+    p.add_argument("--presets", action="store_true", help="paper | tiny | tiny-paper-regime")
     args = p.parse_args(argv)
     try:
-        if args.proposal:
-            print(proposal_table(), end="")
+        if args.presets:
+            print(presets_table(), end="")
             return 0
         cfg = build_config(args.preset, args.method, sets=args.set)
         reg = regime_of(cfg, args.buffers)

@@ -238,7 +238,7 @@ def _preset_tiny() -> dict[str, Any]:
 
 def _preset_tiny_paper_regime() -> dict[str, Any]:
     # The tiny recipe in the paper's replay regime (issue 20, docs/regime.md; `python benchmarks/regime.py
-    # --proposal` prints the table). 18 training sequences per task (tiny's 12 plus 6: the first 12 files are
+    # --presets` prints the table). 18 training sequences per task (tiny's 12 plus 6: the first 12 files are
     # tiny's) for 8 epochs keep tiny's 504 steps per task; a buffer of 8 (≈ paper 200) holds 0.40 % of the
     # training data (paper 0.42 %) and replays each slot 504 times per task (paper 1,200); nu = 1 gives 504
     # context-model updates per task (paper 1,500). The EMA horizon is 0.1 of a task, not the paper's 0.67:

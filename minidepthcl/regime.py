@@ -122,8 +122,9 @@ def _pct(v: float) -> str:
 
 
 def regime_table(columns: dict[str, Regime]) -> str:
-    """A markdown table: one row per quantity, one column per setting (e.g. paper | tiny | proposal), buffers
-    matched by position (the i-th buffer of every column on one row) and written as "count (≈ paper N)"."""
+    """A markdown table: one row per quantity, one column per setting (e.g. paper | tiny | tiny-paper-regime),
+    buffers matched by position (the i-th buffer of every column on one row) and written as "count (≈ paper
+    N)", N the unrounded paper buffer of the same share."""
     names = list(columns)
     regs = [columns[n] for n in names]
     rows: list[tuple[str, list[str]]] = [

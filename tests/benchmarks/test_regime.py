@@ -1,4 +1,4 @@
-"""The regime table (issue 20): hand-derived numbers for the paper, tiny today and the proposal."""
+"""The regime table (issue 20): hand-derived numbers for the paper, tiny and tiny-paper-regime."""
 
 from __future__ import annotations
 
@@ -79,7 +79,7 @@ def test_table_and_cli(capsys):
     assert "| buffer 1 | 50 (≈ paper 50) | 10 (≈ paper 357) |" in md
     assert "| buffer 3: replays per slot per task | 480 |  |" in md  # unmatched buffers stay empty
     regime = load_benchmark("regime")
-    assert regime.main(["--proposal"]) == 0
+    assert regime.main(["--presets"]) == 0
     out = capsys.readouterr().out
     assert "| buffer 2 | 200 (≈ paper 200) | 200 (≈ paper 7,143) | 8 (≈ paper 190) |" in out
     assert regime.main(["--preset", "tiny", "--set", "method.nu=1.0"]) == 0
