@@ -396,8 +396,8 @@ def label_buffers(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
         if r["config"]["method"]["replay"]:
             try:
                 r["buffer_label"] = paper_tables.run_buffer_label(from_dict(r["config"]))
-            except MiniDepthCLError:  # e.g. a real dataset's root not on this machine: the count alone,
-                pass  # which is the paper's own size for real data anyway
+            except MiniDepthCLError:  # a saved config that no longer validates here: the bare count
+                pass
     return out
 
 

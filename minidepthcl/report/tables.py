@@ -78,6 +78,12 @@ def buffer_of(res: dict[str, Any]) -> str:
     return str(method["buffer_size"]) if method["replay"] else "--"
 
 
+def buffer_label_of(res: dict[str, Any]) -> str:
+    """What the tables print for the buffer of a run: its ``buffer_label`` (``"8 (≈ paper 200)"``,
+    ``experiment.label_buffers``) where it has one, else :func:`buffer_of`."""
+    return res.get("buffer_label", buffer_of(res))
+
+
 def comparison_rows(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Group results by (buffer, method label) over seeds; ER runs also give the ContextDepth row.
 
@@ -90,7 +96,7 @@ def comparison_rows(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     labels_of: dict[str, str] = {}
     for res in runs:
         buffer = buffer_of(res)
-        labels_of.setdefault(buffer, res.get("buffer_label", buffer))
+        labels_of.setdefault(buffer, buffer_label_of(res))
         labels = table_rows_of(res)
         for label, model in labels:
             cells = {}
