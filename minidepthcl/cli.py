@@ -385,6 +385,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace, out: Path, jobs: list[Job], dirs: list[Path], notes: str) -> int:
+    from minidepthcl.diagnostics import attach_learned_intrinsics
     from minidepthcl.experiment import read_results, write_comparison
 
     share_first_tasks(jobs)
@@ -393,6 +394,7 @@ def _reproduce(args: argparse.Namespace, out: Path, jobs: list[Job], dirs: list[
     env = worker_environment(threads) if threads > 0 else None
     run_jobs(jobs, min(args.jobs, max(1, len(jobs))), _run_one, _printer(False), worker_env=env)
     runs = [read_results(d) for d in dirs]
+    attach_learned_intrinsics(runs, dirs, args.data_root)  # Tables 3 and 7: how well K was learned
     md = write_comparison(runs, out, notes)
     if all("validation" in r for r in runs):  # the recipe's choices are read from this one
         write_comparison(runs, out, notes, split="val")
@@ -407,13 +409,17 @@ def _reproduce(args: argparse.Namespace, out: Path, jobs: list[Job], dirs: list[
 def cmd_report(args: argparse.Namespace) -> int:
     from minidepthcl.experiment import read_results, write_comparison, write_outputs
 
-    runs = []
+    runs, dirs = [], []
     for path in args.runs:
         res = read_results(path)
         run_dir = Path(path) if Path(path).is_dir() else Path(path).parent
         write_outputs(res, run_dir)
         runs.append(res)
+        dirs.append(run_dir)
     if len(runs) > 1:
+        from minidepthcl.diagnostics import attach_learned_intrinsics
+
+        attach_learned_intrinsics(runs, dirs, compute=False)  # the reports the runs' folders hold
         out = Path(args.out) if args.out else Path(args.runs[0]).resolve().parent
         print(write_comparison(runs, out, split=args.split))
     else:

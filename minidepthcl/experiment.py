@@ -37,7 +37,7 @@ from minidepthcl.io import (
 )
 from minidepthcl.jobs import FIRST_TASK
 from minidepthcl.models import DepthPoseModel
-from minidepthcl.report import figures, paired, tables
+from minidepthcl.report import figures, intrinsics, paired, tables
 from minidepthcl.report.summary import RESULTS_FORMAT, build_results, split_view
 
 RESULTS = "results.json"
@@ -413,6 +413,8 @@ def write_comparison(
     ``notes`` (Markdown) follows the table in ``comparison.md``: e.g. the buffers' paper equivalents and the
     paper's own numbers of a ``reproduce --experiment``. ``split="val"`` compares the runs' validation
     matrices instead (paired differences and teacher quality too), into ``comparison_val.md`` / ``.json``.
+    Runs that carry ``learned_intrinsics`` (``diagnostics.attach_learned_intrinsics``) add its table to the
+    test comparison (the report is of the test triplets).
     """
     runs = [split_view(r, split) for r in label_buffers(label_variants(runs))]
     rows = tables.comparison_rows(runs)
@@ -433,15 +435,21 @@ def write_comparison(
             "## Teacher quality (context - working abs_rel; negative = teacher better)\n\n"
             + paired.teacher_table(teacher)
         )
+    k_rows = intrinsics.intrinsics_rows(runs) if split == "test" else []
+    if k_rows:
+        sections.append(
+            "## Learned intrinsics (working model, test triplets; each run's median error, mean ± std over "
+            "seeds)\n\n" + intrinsics.intrinsics_table(k_rows)
+        )
     atomic_write_bytes(Path(out_dir) / f"{stem}.md", "\n".join(sections).encode())
-    atomic_write_json(
-        Path(out_dir) / f"{stem}.json",
-        {
-            "tasks": tasks,
-            "split": split,
-            "rows": tables.comparison_json(rows),
-            "paired": paired.paired_json(pairs),
-            "teacher_quality": teacher,
-        },
-    )
+    summary = {
+        "tasks": tasks,
+        "split": split,
+        "rows": tables.comparison_json(rows),
+        "paired": paired.paired_json(pairs),
+        "teacher_quality": teacher,
+    }
+    if k_rows:
+        summary["learned_intrinsics"] = intrinsics.intrinsics_json(k_rows)
+    atomic_write_json(Path(out_dir) / f"{stem}.json", summary)
     return md

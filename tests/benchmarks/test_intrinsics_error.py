@@ -1,4 +1,5 @@
-"""benchmarks/intrinsics_error.py: learned K against the data's K, by hand and on a learned-K smoke run."""
+"""benchmarks/intrinsics_error.py on a learned-K smoke run, and the comparison's cached report of the same run
+(the errors by hand: tests/report/test_intrinsics.py)."""
 
 from __future__ import annotations
 
@@ -10,33 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 from bench_loader import load_benchmark
 
 REPO = Path(__file__).resolve().parents[2]
 
 ie = load_benchmark("intrinsics_error")
-
-
-def _K(fx, fy, cx, cy) -> torch.Tensor:
-    return torch.tensor([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
-
-
-def test_k_params_and_errors_by_hand():
-    true = ie.k_params(torch.stack([_K(100.0, 50.0, 80.0, 24.0)] * 3))
-    learned = ie.k_params(
-        torch.stack([_K(110.0, 50.0, 80.0, 25.0), _K(90.0, 45.0, 82.0, 24.0), _K(100.0, 60.0, 77.0, 23.0)])
-    )
-    np.testing.assert_allclose(true[0], [100.0, 50.0, 80.0, 24.0])
-    e = ie.intrinsics_errors(learned, true)
-    # fx: |1.1 - 1|, |0.9 - 1|, 0 -> median 0.1; fy: 0, 0.1, 0.2 -> 0.1; cx: 0, 2, 3 px -> 2;
-    # cy: 1, 0, 1 -> 1.
-    assert e["fx_rel_err"] == pytest.approx(0.1) and e["fy_rel_err"] == pytest.approx(0.1)
-    assert e["cx_err_px"] == pytest.approx(2.0) and e["cy_err_px"] == pytest.approx(1.0)
-    assert e["fx_learned"] == pytest.approx(100.0) and e["fy_learned"] == pytest.approx(155.0 / 3)
-    assert e["cy_true"] == pytest.approx(24.0)
-    md = ie.to_markdown({"run": "r", "model": "working", "tasks": {"kitti": {"triplets": 3, **e}}})
-    assert "| kitti | 0.100 | 0.100 | 2.00 | 1.00 | 100.0, 51.7, 79.7, 24.0 | 100.0, 50.0, 80.0, 24.0 |" in md
 
 
 @pytest.mark.slow  # trains a smoke run (~20-50 s): CI's second step
@@ -56,6 +35,18 @@ def test_on_a_learned_intrinsics_run_end_to_end(tmp_path, smoke_run, monkeypatch
         assert r["triplets"] == 4  # smoke: 1 test sequence of 6 frames
         assert r["fx_true"] > 0 and r["fx_learned"] > 0 and np.isfinite(r["cy_err_px"])
     assert "# Learned intrinsics of" in proc.stdout
+    # reproduce's report of the working model: the tool's, read back; recomputed from the checkpoint (the
+    # same numbers: evaluation is deterministic) and written when the file is gone.
+    from minidepthcl.diagnostics import learned_intrinsics
+
+    monkeypatch.setenv("MINIDEPTHCL_DATA", env["MINIDEPTHCL_DATA"])
+    assert learned_intrinsics(run_dir)["tasks"] == report["tasks"]
+    (run_dir / "intrinsics.json").unlink()
+    recomputed = learned_intrinsics(run_dir)
+    assert recomputed["run"] == "run" and recomputed["model"] == "working"
+    for name, r in report["tasks"].items():
+        assert recomputed["tasks"][name] == pytest.approx(r, rel=1e-6)
+    assert json.loads((run_dir / "intrinsics.json").read_text())["tasks"] == recomputed["tasks"]
     # A run with the data's K has no intrinsics head: a named error, no traceback.
     known_k, known_env = smoke_run
     monkeypatch.setenv("MINIDEPTHCL_DATA", known_env["MINIDEPTHCL_DATA"])

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from minidepthcl import cli, experiment, paper_tables
+from minidepthcl import cli, diagnostics, experiment, paper_tables
 from minidepthcl.config import METHODS, SEQUENCES, build_config
 from minidepthcl.errors import ConfigError
 from minidepthcl.report.tables import table_rows_of
@@ -127,6 +127,11 @@ def test_reproduce_experiment_resolves_methods_tasks_buffers(monkeypatch, tmp_pa
     monkeypatch.setattr(cli, "run_jobs", fake_run_jobs)
     monkeypatch.setattr(experiment, "read_results", lambda d: {})
     monkeypatch.setattr(experiment, "write_comparison", fake_write)
+    monkeypatch.setattr(  # the learned-K report of every run is asked for before the comparison
+        diagnostics,
+        "attach_learned_intrinsics",
+        lambda runs, dirs, root: seen.update(k_dirs=[d.name for d in dirs]),
+    )
     monkeypatch.chdir(tmp_path)
     assert cli.main(["reproduce", "--preset", "smoke", "--experiment", "table8", "--quiet"]) == 0
     swapped = SEQUENCES["cude4-swapped"]
@@ -137,6 +142,7 @@ def test_reproduce_experiment_resolves_methods_tasks_buffers(monkeypatch, tmp_pa
         ("monodepthcl", 1, swapped, "monodepthcl-buffer1-seed0"),
     ]
     assert str(seen["out"]) == "runs/table8"
+    assert seen["k_dirs"] == ["nct-seed0", "monodepthcl-buffer1-seed0"]
     assert "Buffers 1 (≈ paper 50, 200, 500)" in seen["notes"]  # one slot stands for all three here
     assert "Paper, Table 8 (nyuv2 last):" in seen["notes"]
     # The user's --buffers and --methods win over the experiment's.
