@@ -83,11 +83,22 @@ def load_pretrained(model: nn.Module, config: Any, name: str, parts: str = "enco
         config: its ``ModelConfig`` (checked against the weights' architecture).
         name: path or shipped name.
         parts: ``"encoders"`` (keys ``depth.encoder.*`` and ``pose.encoder.*``) or ``"all"``.
+
+    A model with an intrinsics head (``learn_intrinsics``) takes weights made without one: the head keeps its
+    initialisation (``pose.intrinsics.*``), everything else is loaded as ``parts`` says.
     """
     if parts not in PARTS:
         raise ConfigError(f"model.pretrained_parts: expected one of {PARTS}, got {parts!r}")
     blob = read_pretrained(name)
-    mismatched = [k for k in ARCHITECTURE if blob["config"].get(k) != getattr(config, k)]
+    # A model that learns K (paper Tables 3 and 7) from weights made without the head: every shared part is
+    # loaded and the intrinsics head starts from its initialisation, as the paper's starts on ImageNet
+    # encoders. The reverse (weights with the head, a model without) would drop trained parts: an error.
+    head_only = bool(config.learn_intrinsics) and not blob["config"].get("learn_intrinsics")
+    mismatched = [
+        k
+        for k in ARCHITECTURE
+        if blob["config"].get(k) != getattr(config, k) and not (k == "learn_intrinsics" and head_only)
+    ]
     if mismatched:
         detail = ", ".join(
             f"{k}: weights {blob['config'].get(k)!r} vs model {getattr(config, k)!r}" for k in mismatched

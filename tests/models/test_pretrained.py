@@ -48,6 +48,29 @@ def test_all_parts_and_loading_through_the_config(weights):
     assert read_pretrained(str(path))["state_dict"]["depth.encoder.conv1.weight"].dtype == torch.float16
 
 
+def test_a_learned_k_model_takes_weights_without_the_head_and_keeps_its_initialisation(weights, tmp_path):
+    """Tables 3 and 7 start from the same weights as Table 2: every shared tensor is the file's, the
+    intrinsics head is the freshly built model's; the reverse (a head in the file, none in the model) is
+    refused."""
+    source, path = weights
+    torch.manual_seed(3)
+    fresh = DepthPoseModel.from_config(get_preset("smoke", learn_intrinsics=True))
+    head = {k: v.clone() for k, v in fresh.state_dict().items() if k.startswith("pose.intrinsics.")}
+    assert head  # the head exists, and only it is not in the file
+    load_pretrained(fresh, get_preset("smoke", learn_intrinsics=True), str(path), "all")
+    for key, value in fresh.state_dict().items():
+        if key in head:
+            assert torch.equal(head[key], value), key
+        else:
+            assert _same(source.state_dict()[key], value), key
+    with_head = tmp_path / "with-head.pt"
+    save_pretrained(fresh, get_preset("smoke", learn_intrinsics=True), with_head, {"made_by": "test"})
+    with pytest.raises(
+        ValueError, match=r"another architecture \(learn_intrinsics: weights True vs model False"
+    ):
+        DepthPoseModel.from_config(get_preset("smoke", pretrained=str(with_head)))
+
+
 def test_architecture_mismatch_and_bad_files_are_clear_errors(weights, tmp_path):
     _, path = weights
     with pytest.raises(ValueError, match=r"another architecture.*width"):
