@@ -103,3 +103,18 @@ def test_the_tiny_preset_starts_from_the_shipped_playground_weights():
         state["depth.encoder.conv1.weight"],
         DepthPoseModel.from_config(cfg.replace(pretrained="")).state_dict()["depth.encoder.conv1.weight"],
     )
+
+
+def test_every_learned_k_experiment_builds_its_models_on_the_pretrained_presets():
+    """The models of ``reproduce --experiment table3/table7`` on each preset with shipped weights build (the
+    head-less weights load into the learned-K model)."""
+    from minidepthcl import paper_tables
+    from minidepthcl.config import build_config
+
+    for name in ("table3", "table7"):
+        exp = paper_tables.experiment(name)
+        for preset in ("tiny", "tiny-paper-regime"):
+            cfg = build_config(preset, exp.methods[-1], sets=list(exp.sets))
+            assert cfg.model.learn_intrinsics and cfg.model.pretrained
+            model = DepthPoseModel.from_config(cfg.model)
+            assert any(k.startswith("pose.intrinsics.") for k in model.state_dict())
