@@ -11,8 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from minidepthcl.report.tables import buffer_label_of, buffer_of, table_rows_of
+from minidepthcl.report.tables import buffer_labels, buffer_of, table_rows_of
 
+#: ``evaluation.intrinsics.PARAMS`` (this layer does not import evaluation).
 _PARAMS = ("fx", "fy", "cx", "cy")
 #: The error columns of the comparison: (key, header, digits).
 ERROR_COLUMNS = (
@@ -25,19 +26,18 @@ ERROR_COLUMNS = (
 
 def run_markdown(report: dict[str, Any]) -> str:
     """``intrinsics.md`` of one run: a line per task, errors then learned and true ``fx, fy, cx, cy``."""
+    errors = " | ".join(h for _, h, _ in ERROR_COLUMNS)
     lines = [
         f"# Learned intrinsics of {report['run']} ({report['model']} model), test triplets",
         "",
-        "| task | fx rel. err | fy rel. err | cx err (px) | cy err (px) | learned fx, fy, cx, cy | true |",
-        "|---|---|---|---|---|---|---|",
+        f"| task | {errors} | learned fx, fy, cx, cy | true |",
+        "|---" * (len(ERROR_COLUMNS) + 3) + "|",
     ]
     for name, r in report["tasks"].items():
+        cells = " | ".join(f"{r[key]:.{digits}f}" for key, _, digits in ERROR_COLUMNS)
         learned = ", ".join(f"{r[f'{p}_learned']:.1f}" for p in _PARAMS)
         true = ", ".join(f"{r[f'{p}_true']:.1f}" for p in _PARAMS)
-        lines.append(
-            f"| {name} | {r['fx_rel_err']:.3f} | {r['fy_rel_err']:.3f} | {r['cx_err_px']:.2f} | "
-            f"{r['cy_err_px']:.2f} | {learned} | {true} |"
-        )
+        lines.append(f"| {name} | {cells} | {learned} | {true} |")
     return "\n".join(lines) + "\n"
 
 
@@ -50,13 +50,12 @@ def intrinsics_rows(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     ContextDepth: the intrinsics head is the working model's).
     """
     groups: dict[tuple[str, str, str], list[dict[str, float]]] = {}
-    labels_of: dict[str, str] = {}
+    labels_of = buffer_labels(runs)
     for res in runs:
         per_task = res.get("learned_intrinsics")
         if not per_task:
             continue
         buffer = buffer_of(res)
-        labels_of.setdefault(buffer, buffer_label_of(res))
         label = next(lab for lab, model in table_rows_of(res) if model == "working")
         for task, r in per_task.items():
             groups.setdefault((buffer, label, task), []).append(r)

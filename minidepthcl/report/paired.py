@@ -23,7 +23,14 @@ import numpy as np
 from minidepthcl.errors import DataError
 from minidepthcl.reference.metrics import LOWER_IS_BETTER
 from minidepthcl.report.summary import matrix
-from minidepthcl.report.tables import TABLE2_COLUMNS, base_label, buffer_label_of, buffer_of, table_rows_of
+from minidepthcl.report.tables import (
+    TABLE2_COLUMNS,
+    base_label,
+    buffer_label_of,
+    buffer_labels,
+    buffer_of,
+    table_rows_of,
+)
 
 #: The rows of Table 2 that are continual-learning methods (the bounds Joint and NCT are not compared).
 _BOUNDS = ("Joint", "NCT")
@@ -59,9 +66,7 @@ def paired_differences(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     metric's direction). Rows follow the order of :func:`minidepthcl.report.tables.comparison_rows`.
     """
     cells_by_row = _cl_cells(runs)
-    label_of: dict[str, str] = {}
-    for res in runs:  # the first run of a buffer names it, as in comparison_rows
-        label_of.setdefault(buffer_of(res), buffer_label_of(res))
+    label_of = buffer_labels(runs)
     order = {"ER": 0, "ContextDepth": 1, "MonoDepthCL": 2}
     by_buffer: dict[str, list[str]] = {}
     for buffer, label in cells_by_row:

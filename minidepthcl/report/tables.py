@@ -84,6 +84,15 @@ def buffer_label_of(res: dict[str, Any]) -> str:
     return res.get("buffer_label", buffer_of(res))
 
 
+def buffer_labels(runs: list[dict[str, Any]]) -> dict[str, str]:
+    """Buffer key (:func:`buffer_of`) -> what the tables print for it (:func:`buffer_label_of`); the first
+    run of a buffer names it, so every table of one comparison prints a buffer the same way."""
+    labels: dict[str, str] = {}
+    for res in runs:
+        labels.setdefault(buffer_of(res), buffer_label_of(res))
+    return labels
+
+
 def comparison_rows(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Group results by (buffer, method label) over seeds; ER runs also give the ContextDepth row.
 
@@ -93,10 +102,9 @@ def comparison_rows(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     ``buffer_label`` where it has one (``"8 (≈ paper 200)"``, ``experiment.label_buffers``).
     """
     groups: dict[tuple[str, str], list[dict[str, float | None]]] = {}
-    labels_of: dict[str, str] = {}
+    labels_of = buffer_labels(runs)
     for res in runs:
         buffer = buffer_of(res)
-        labels_of.setdefault(buffer, buffer_label_of(res))
         labels = table_rows_of(res)
         for label, model in labels:
             cells = {}
