@@ -16,7 +16,7 @@ import re
 import sys
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
 from data_synth.domains import CUDE4, check_size, get_domain
@@ -163,8 +163,7 @@ def render_dataset(
             results = map(_render_job, jobs)
             _collect(results, entries)
         else:
-            with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
-                _collect(pool.map(_render_job, jobs), entries)
+            _collect(_render_parallel(jobs, min(workers, len(jobs))), entries)
     finally:
         for d, e in entries.items():
             e["files"] = dict(sorted(e["files"].items()))
@@ -183,6 +182,41 @@ def render_dataset(
             file=sys.stderr,
         )
     return manifest
+
+
+def _render_parallel(jobs: list[tuple], workers: int):
+    """Yield the results of ``jobs`` rendered by ``workers`` processes, keeping each process on one domain.
+
+    Each process builds the texture atlas of every domain it renders (``render.domain_atlas``, ~10 % of the
+    tiny preset's time), so a plain ``pool.map`` over the domain-major job list, which hands every domain to
+    every process, builds ``workers x domains`` atlases. Here exactly ``workers`` jobs are in flight: the
+    process that just finished a job is the idle one, so the next job comes from the domain it was on (when
+    that one is done: the domain with the most jobs left, preferably one no other process is on). Only the
+    speed depends on this assignment, never the output.
+    """
+    left: dict[str, list[tuple]] = {}
+    for job in jobs:
+        left.setdefault(job[1], []).append(job)
+    domain_of = {}  # running future -> its job's domain
+
+    def submit(pool: ProcessPoolExecutor, domain: str | None) -> None:
+        if domain not in left:
+            busy = set(domain_of.values())
+            domain = max(left, key=lambda d: (d not in busy, len(left[d])))
+        domain_of[pool.submit(_render_job, left[domain].pop(0))] = domain
+        if not left[domain]:
+            del left[domain]
+
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        for _ in range(workers):
+            submit(pool, None)
+        while domain_of:
+            done, _ = wait(domain_of, return_when=FIRST_COMPLETED)
+            for future in done:
+                domain = domain_of.pop(future)
+                if left:
+                    submit(pool, domain)
+                yield future.result()
 
 
 def _collect(results, entries: dict) -> None:

@@ -226,34 +226,37 @@ class ShadowPolys:
         return len(self.verts)
 
 
-def _cross2(a: np.ndarray, b: np.ndarray) -> float:
-    return float(a[0] * b[1] - a[1] * b[0])
-
-
 def _hull(pts: np.ndarray) -> np.ndarray:
     """Convex hull (counter-clockwise in (x, z)) of ``(N, 2)`` points, monotone chain."""
-    pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
+    # plain Python floats: the same float64 arithmetic as numpy's, without its per-call overhead on 2-vectors
+    pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))].tolist()
 
     def half(points):
         out = []
-        for q in points:
-            while len(out) >= 2 and _cross2(out[-1] - out[-2], q - out[-2]) <= 1e-12:
+        for qx, qz in points:
+            while len(out) >= 2:
+                (ax, az), (bx, bz) = out[-2], out[-1]
+                if (bx - ax) * (qz - az) - (bz - az) * (qx - ax) > 1e-12:
+                    break
                 out.pop()
-            out.append(q)
+            out.append((qx, qz))
         return out
 
     lower, upper = half(pts), half(pts[::-1])
     return np.array(lower[:-1] + upper[:-1])
 
 
-def _caster_points(prims: Prims, i: int, toward: np.ndarray) -> np.ndarray:
+_CORNERS = np.array([[(j >> 0) & 1, (j >> 1) & 1, (j >> 2) & 1] for j in range(8)]) * 2 - 1
+_RING = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+
+
+def _caster_points(prims: Prims, i: int, toward: np.ndarray, rot: np.ndarray) -> np.ndarray:
     """Points on caster ``i`` whose projections bound its shadow: box corners, cylinder rings, sphere
-    silhouette."""
+    silhouette. ``rot``: its ``yaw_matrix``."""
     k, c, h = int(prims.kind[i]), prims.centre[i], prims.half[i]
     if k == BOX:
-        s = np.array([[(j >> 0) & 1, (j >> 1) & 1, (j >> 2) & 1] for j in range(8)]) * 2 - 1
-        return (s * h) @ yaw_matrix(prims.yaw[i]).T + c
-    a = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+        return (_CORNERS * h) @ rot.T + c
+    a = _RING
     if k == CYLINDER:
         ring = np.stack([np.cos(a) * h[0], np.zeros_like(a), np.sin(a) * h[0]], -1)
         return np.concatenate([ring + c + [0, -h[1], 0], ring + c + [0, h[1], 0]])
@@ -279,13 +282,14 @@ def shadow_polygons(
     out = ShadowPolys()
     bounds, pens = [], []
     sel = prims.casts_shadow if only is None else prims.casts_shadow & only
+    rot = yaw_matrix(prims.yaw)  # all at once: a scalar call costs as much as ~100 primitives
     for i in np.flatnonzero(sel):
         if light is None:
-            q = _caster_points(prims, i, sun)
+            q = _caster_points(prims, i, sun, rot[i])
             lam = q[:, 1] / sun[1]
             g = q - lam[:, None] * sun
         else:
-            q = _caster_points(prims, i, prims.centre[i] - light)
+            q = _caster_points(prims, i, prims.centre[i] - light, rot[i])
             if (q[:, 1] <= light[1] + 0.05).any():
                 continue  # caster reaches above the light: no floor shadow
             lam = -light[1] / (q[:, 1] - light[1])

@@ -61,15 +61,24 @@ def fft_noise(
     Frequencies are in cycles per tile; ``stretch = (sx, sy)`` divides the frequency along x / y before the
     band test (``sy > 1`` gives streaks along y, e.g. bark, wood grain).
     """
-    fmax = n / 2 if fmax is None else fmax
+    amp = _noise_amplitude(n, beta, fmin, n / 2 if fmax is None else fmax, tuple(stretch))
+    spec = np.empty(amp.shape, np.complex128)  # = standard_normal + 1j standard_normal, without temporaries
+    spec.real, spec.imag = rng.standard_normal(amp.shape), rng.standard_normal(amp.shape)
+    spec *= amp
+    img = np.fft.irfft2(spec, s=(n, n))
+    img -= img.mean()
+    return (img / max(float(img.std()), 1e-12)).astype(np.float32)
+
+
+@functools.lru_cache(maxsize=64)
+def _noise_amplitude(n: int, beta: float, fmin: float, fmax: float, stretch: tuple) -> np.ndarray:
+    """The amplitude spectrum of :func:`fft_noise` (cached: the generators re-use a few bands)."""
     fy = np.fft.fftfreq(n)[:, None] * n * stretch[1]
     fx = np.fft.rfftfreq(n)[None, :] * n * stretch[0]
     f = np.sqrt(fx**2 + fy**2)
     amp = np.where((f >= fmin) & (f <= fmax), np.maximum(f, 1e-9) ** (-beta / 2), 0.0)
-    spec = (rng.standard_normal(amp.shape) + 1j * rng.standard_normal(amp.shape)) * amp
-    img = np.fft.irfft2(spec, s=(n, n))
-    img -= img.mean()
-    return (img / max(float(img.std()), 1e-12)).astype(np.float32)
+    amp.flags.writeable = False
+    return amp
 
 
 def _noise1d(rng: np.random.Generator, n: int, fmax: float) -> np.ndarray:
