@@ -26,8 +26,10 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from data_synth.consistency import relative_pose
 from minidepthcl.cli import ensure_data
 from minidepthcl.config import build_config, resolve_tasks
+from minidepthcl.data.synthetic import read_sequence, sequence_files
 from minidepthcl.errors import DataError, MiniDepthCLError
 from minidepthcl.io import write_json_and_markdown
 
@@ -43,7 +45,7 @@ def frame_motion(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     poses = np.asarray(poses, np.float64)
     if poses.ndim != 3 or poses.shape[1:] != (4, 4) or len(poses) < 2:
         raise DataError(f"poses: expected (T >= 2, 4, 4) camera-to-world matrices, got shape {poses.shape}")
-    rel = np.linalg.inv(poses[:-1]) @ poses[1:]
+    rel = np.stack([relative_pose(poses, t + 1, t) for t in range(len(poses) - 1)])  # T_{t<-t+1}
     rot = np.degrees(Rotation.from_matrix(rel[:, :3, :3]).as_rotvec())
     return rot, rel[:, :3, 3]
 
@@ -65,22 +67,14 @@ def motion_summary(rot: np.ndarray, trans: np.ndarray, fx: np.ndarray, fy: np.nd
 
 def domain_motion(root: Path, domain: str, split: str) -> dict[str, float]:
     """:func:`motion_summary` over every sequence of ``split`` of ``domain`` in the dataset at ``root``."""
-    from data_synth import load_manifest, load_sequence
-
-    entry = load_manifest(root)["domains"].get(domain)
-    if entry is None:
-        raise DataError(f"--tasks: domain {domain!r} is not in the dataset at {root}")
     rots, trans, fx, fy = [], [], [], []
-    for rel, info in entry["files"].items():
-        if rel.startswith(f"{split}/"):
-            seq = load_sequence(root / domain / rel, info["sha256"])
-            r, t = frame_motion(seq["poses"])
-            rots.append(r)
-            trans.append(t)
-            fx.append(np.full(len(r), seq["K"][0, 0]))
-            fy.append(np.full(len(r), seq["K"][1, 1]))
-    if not rots:
-        raise DataError(f"--split: the dataset at {root} has no {split!r} sequences of {domain!r}")
+    for path in sequence_files(root, domain, split):  # the manifest's list, DataError when it has none
+        seq = read_sequence(path)
+        r, t = frame_motion(seq["poses"])
+        rots.append(r)
+        trans.append(t)
+        fx.append(np.full(len(r), seq["K"][0, 0]))
+        fy.append(np.full(len(r), seq["K"][1, 1]))
     return motion_summary(*map(np.concatenate, (rots, trans, fx, fy)))
 
 
@@ -109,13 +103,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--data-root", help="a rendered dataset (default: the preset's, rendered if missing)")
     p.add_argument("--out", help="folder for camera_motion.json / .md")
     args = p.parse_args(argv)
-    from data_synth import DataSynthError
-
     try:
         cfg = build_config(args.preset, "nct", sets=[f"data.tasks={args.tasks}"])
         root = Path(args.data_root) if args.data_root else ensure_data(cfg, quiet=True)
         domains = {d: domain_motion(root, d, args.split) for d in resolve_tasks(args.tasks)}
-    except (MiniDepthCLError, DataSynthError) as exc:
+    except MiniDepthCLError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     report = {"root": str(root), "split": args.split, "domains": domains}

@@ -81,7 +81,7 @@ def test_the_tool_on_rendered_smoke_data(tmp_path, smoke_data, monkeypatch, caps
         cm.main,
         [
             (["--preset", "smoke", "--tasks", "vkitti2,atlantis"], "unknown domain 'atlantis'"),
-            (["--data-root", str(alone), "--tasks", "nyuv2"], "domain 'nyuv2' is not in the dataset"),
+            (["--data-root", str(alone), "--tasks", "nyuv2"], "lists no domain 'nyuv2'"),
             (["--data-root", str(tmp_path / "none")], "no manifest"),
             (["--preset", "nope"], "unknown preset 'nope'"),
         ],
