@@ -114,7 +114,8 @@ def existing_run(out_dir: str | Path, cfg: RunConfig, overwrite: bool = False) -
 
     ``"new"``: no run; ``"finished"``: a ``results.json`` of this configuration; ``"resume"``: a checkpoint of
     it; ``"changed"`` (only with ``overwrite``): another configuration's run, to be replaced
-    (:func:`discard_run`). Device and thread count are not compared (``config_change``). Without
+    (:func:`discard_run`). Device and thread count are not compared (``config_change``), and a finished run
+    evaluated per epoch (``eval.per_epoch``) is this configuration's run without it too. Without
     ``overwrite`` another configuration's run raises :class:`ConfigError` naming the folder and the first key
     that differs: a reused run must never stand in a table for the command that asked for it.
     """
@@ -125,7 +126,12 @@ def existing_run(out_dir: str | Path, cfg: RunConfig, overwrite: bool = False) -
         saved, state = load_checkpoint(out_dir / CHECKPOINT)["config"], "resume"
     else:
         return "new"
-    change = config_change(saved, to_dict(cfg))
+    current = to_dict(cfg)
+    if state == "finished" and not cfg.eval.per_epoch and saved.get("eval", {}).get("per_epoch"):
+        # a finished run scored after every epoch holds every number a run without would write (its curves
+        # are extra), so it serves a request without --per-epoch; the other way round it lacks the curves
+        current = {**current, "eval": {**current["eval"], "per_epoch": True}}
+    change = config_change(saved, current)
     if change is None:
         return state
     if overwrite:
@@ -341,8 +347,9 @@ def read_results(path: str | Path) -> dict[str, Any]:
 
 
 #: Keys that never make two runs of one method different variants: what a comparison groups by (seed, buffer
-#: size), where the data lies, and how a run executed.
-_NOT_A_VARIANT = ("seed", "method.buffer_size", "data.root", *EXECUTION_KEYS)
+#: size), where the data lies, how a run executed, and whether it was also scored after every epoch (which
+#: trains and draws nothing: its task-end matrices are the same numbers, tests/continual/test_validation.py).
+_NOT_A_VARIANT = ("seed", "method.buffer_size", "data.root", "eval.per_epoch", *EXECUTION_KEYS)
 
 
 def _flat_config(config: dict[str, Any]) -> dict[str, Any]:

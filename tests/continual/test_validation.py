@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+import torch
 from fakes import fake_task
 
 from minidepthcl import cli
@@ -110,3 +111,52 @@ def test_resume_keeps_the_validation_rows(runs, tmp_path):
         train_run(cfg, tmp_path, train, test, quiet=True, stop_after_step=7, val_tasks=_val_tasks())
     resumed = train_run(cfg, tmp_path, train, test, resume=True, quiet=True, val_tasks=_val_tasks())
     assert resumed["validation"] == full["validation"] and resumed["models"] == full["models"]
+
+
+def test_per_epoch_scoring_changes_no_task_end_number_nor_weight(runs, tmp_path):
+    """The run of ``runs`` without per-epoch scoring: the same matrices, losses and weights, only no curves.
+    So ``eval.per_epoch`` is never a variant in a comparison (``experiment._NOT_A_VARIANT``), and a finished
+    per-epoch run serves a ``reproduce`` without ``--per-epoch`` (``existing_run``)."""
+    from minidepthcl.io import load_checkpoint
+
+    names = ("vkitti2", "nyuv2")
+    train = [fake_task(n, i, "train") for i, n in enumerate(names)]
+    test = [fake_task(n, i, "test", n_seq=1) for i, n in enumerate(names)]
+    cfg = build_config("smoke", "er", sets=TASKS)
+    plain = train_run(cfg, tmp_path, train, test, quiet=True)
+    per_epoch, d = runs["without"]
+    assert plain["models"] == per_epoch["models"] and plain["losses"] == per_epoch["losses"]
+    assert len(per_epoch["curves"]["working"]) > len(plain["curves"]["working"])  # its extra rows
+    a, b = load_checkpoint(tmp_path / "checkpoint.pt"), load_checkpoint(d / "checkpoint.pt")
+    for model in ("working", "context"):
+        for k, v in a[model].items():
+            assert torch.equal(v, b[model][k]), (model, k)
+
+
+def test_per_epoch_is_not_a_variant_and_a_per_epoch_run_is_reused(tmp_path):
+    from minidepthcl.config import to_dict
+    from minidepthcl.experiment import existing_run, label_variants
+    from minidepthcl.report.summary import RESULTS_FORMAT
+
+    def cfg(*sets):
+        return build_config("smoke", "er", sets=[*TASKS, *sets])
+
+    runs = [{"method": "er", "config": to_dict(cfg(f"eval.per_epoch={v}"))} for v in ("true", "false")]
+    assert [r.get("variant") for r in label_variants(runs)] == [None, None]
+    runs.append({"method": "er", "config": to_dict(cfg("eval.per_epoch=true", "train.lr=5e-3"))})
+    assert [r.get("variant") for r in label_variants(runs)][2] == "train.lr=0.005"
+
+    def finished(per_epoch: str):
+        d = tmp_path / per_epoch
+        d.mkdir()
+        saved = {"format": RESULTS_FORMAT, "config": to_dict(cfg(f"eval.per_epoch={per_epoch}"))}
+        (d / "results.json").write_text(json.dumps(saved))
+        return d
+
+    curves, plain = finished("true"), finished("false")
+    assert existing_run(curves, cfg()) == "finished"  # it holds every number the request writes
+    assert existing_run(curves, cfg("eval.per_epoch=true")) == "finished"
+    assert existing_run(plain, cfg()) == "finished"
+    with pytest.raises(ConfigError, match=r"eval\.per_epoch is False there, True now"):
+        existing_run(plain, cfg("eval.per_epoch=true"))  # it lacks the curves asked for
+    assert existing_run(plain, cfg("eval.per_epoch=true"), overwrite=True) == "changed"
