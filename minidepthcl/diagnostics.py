@@ -29,11 +29,13 @@ from minidepthcl.report.intrinsics import run_markdown
 INTRINSICS = "intrinsics"
 
 
-def diagnostic_parser(description: str | None) -> argparse.ArgumentParser:
-    """A parser with the options of every tool: ``run``, ``--model``, ``--data-root``, ``--out``."""
+def diagnostic_parser(description: str | None, model: bool = True) -> argparse.ArgumentParser:
+    """A parser with the options of every tool: ``run``, ``--model`` (unless ``model`` is False: a tool that
+    reads both models), ``--data-root``, ``--out``."""
     p = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run", help="run directory with checkpoint.pt")
-    p.add_argument("--model", choices=("working", "context"), default="working")
+    if model:
+        p.add_argument("--model", choices=("working", "context"), default="working")
     p.add_argument("--data-root", help="dataset root (default: the run's, rendered into the cache if needed)")
     p.add_argument("--out", help="output directory (default: the run directory)")
     return p
@@ -50,8 +52,9 @@ def run_diagnostic(
     try:
         torch.set_num_threads(1)
         run = load_run(args.run)
-        model = select_model(run, args.model)
-        report = {"run": str(args.run), "model": args.model} | build(run, model)
+        which = getattr(args, "model", "working")
+        model = select_model(run, which)
+        report = {"run": str(args.run), "model": which} | build(run, model)
         text = to_markdown(report)
         write_json_and_markdown(args.out or args.run, stem, report, text)  # a WriteError when it cannot
     except MiniDepthCLError as err:

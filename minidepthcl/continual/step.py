@@ -17,6 +17,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from minidepthcl.config import RunConfig
 from minidepthcl.data.augment import color_jitter, flip_batch, flip_images, flip_intrinsics, flip_pose
 from minidepthcl.models import DepthPoseModel
 from minidepthcl.ops import objective
@@ -37,6 +38,24 @@ class LossSettings:
     stc_crop: bool = True
     context_bn: str = "eval"  # MethodConfig.context_bn
     stc_pass: str = "shared"  # MethodConfig.stc_pass
+
+    @classmethod
+    def of(cls, cfg: RunConfig) -> LossSettings:
+        """The settings of a run's configuration."""
+        m, t = cfg.method, cfg.train
+        return cls(
+            rho=t.rho,
+            smoothness_weight=t.smoothness_weight,
+            min_depth=t.min_depth,
+            max_depth=t.max_depth,
+            padding=t.padding,
+            automask=t.automask,
+            depth_scale=t.depth_scale,
+            beta=m.beta,
+            stc_crop=m.stc_crop,
+            context_bn=m.context_bn,
+            stc_pass=m.stc_pass,
+        )
 
 
 @dataclass

@@ -148,20 +148,8 @@ class Trainer:
         self.test_tasks = test_tasks
         self.val_tasks = list(val_tasks or [])
         self.stream = [ConcatTask(train_tasks)] if cfg.method.joint else list(train_tasks)
-        m, t = cfg.method, cfg.train
-        self.loss_settings = LossSettings(
-            rho=t.rho,
-            smoothness_weight=t.smoothness_weight,
-            min_depth=t.min_depth,
-            max_depth=t.max_depth,
-            padding=t.padding,
-            automask=t.automask,
-            depth_scale=t.depth_scale,
-            beta=m.beta,
-            stc_crop=m.stc_crop,
-            context_bn=m.context_bn,
-            stc_pass=m.stc_pass,
-        )
+        m = cfg.method
+        self.loss_settings = LossSettings.of(cfg)
         if self.dist.enabled and m.stc_pass == "memory" and m.beta > 0:
             raise ConfigError(
                 "method.stc_pass: 'memory' runs the working model twice per step, which DDP does not allow "

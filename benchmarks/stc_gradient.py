@@ -1,0 +1,298 @@
+"""How hard the STC pulls on the working model, and which way: ``beta grad L_STC`` against ``grad L_depth``.
+
+A training step of MonoDepthCL descends ``L_depth(X_B u X_M) + beta L_STC(X_M)`` (eq. total_general_loss).
+At a run's checkpoint (a finished run: the end of its last task) this tool rebuilds such steps, each on a
+stream batch ``X_B`` of one task's training split (the run's last task by default) and a memory batch ``X_M``
+drawn from the run's own replay buffer, augmented as in training, with the run's loss settings
+(``continual.step.compute_losses``, the trainer's code), and takes the gradient of every working-model
+parameter of
+
+* ``depth``: ``L_depth`` on the combined batch, the term replay trains with;
+* ``stc``: ``beta L_STC``, the step's total gradient minus the ``depth`` one (the same forward passes: in
+  train mode the BatchNorm layers use the batch's statistics, so both passes compute the same ``L_depth``);
+* ``stream`` / ``memory``: ``L_depth`` on ``X_B`` alone and on ``X_M`` alone (each a batch of its own, so
+  with its own BatchNorm statistics): the pull of the new task and that of replay.
+
+Per step it reports the norms, ``|stc| / |depth|`` (in all and per part of the networks) and the cosines of
+``stc`` with the other three; over the steps, the medians and quartiles, and the same quantities for the
+gradients averaged over all steps (the direction a whole epoch of such steps would take: per-step noise
+averages out of it, so ``|mean g| / mean |g|`` says how consistent each term is). A negative cosine of
+``stc`` with ``stream`` is the STC holding the working model back on the new task (plasticity); a positive one
+with ``memory`` is the STC pulling where replay pulls (stability).
+
+A run without the STC (ER, whose context model is ContextDepth's) is measured with ``--beta``: the pull its
+context model would exert.
+
+    python benchmarks/stc_gradient.py runs/table2/monodepthcl-buffer8-seed0
+
+Writes ``stc_gradient.json`` and ``stc_gradient.md`` into ``--out`` (default: the run directory).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch
+
+from minidepthcl.continual.step import LossSettings, StepInputs, compute_losses, prepare_inputs
+from minidepthcl.diagnostics import diagnostic_parser, run_diagnostic, synthetic_task_of_run
+from minidepthcl.errors import ConfigError
+from minidepthcl.experiment import Run
+from minidepthcl.models import DepthPoseModel
+
+#: Parts of the networks, by parameter-name prefix (``DepthPoseModel``), for the per-part ratios.
+PARTS = ("depth.encoder", "depth.decoder", "pose.encoder", "pose.decoder", "pose.intrinsics")
+TERMS = ("depth", "stc", "stream", "memory")
+
+
+def _grad(loss: torch.Tensor, params: list[torch.nn.Parameter]) -> torch.Tensor:
+    """``d loss / d params``, flattened into one float64 vector (zeros where a parameter is not reached)."""
+    grads = torch.autograd.grad(loss, params, allow_unused=True)
+    return torch.cat(
+        [(torch.zeros_like(p) if g is None else g).reshape(-1) for p, g in zip(params, grads)]
+    ).double()
+
+
+def _rows(inputs: StepInputs, rows: slice) -> StepInputs:
+    """``inputs`` restricted to ``rows``, as a stream batch of its own (no memory rows)."""
+    return dataclasses.replace(
+        inputs,
+        net_frames=inputs.net_frames[rows],
+        loss_frames=inputs.loss_frames[rows],
+        K=inputs.K[rows],
+        n_memory=0,
+        flips=None if inputs.flips is None else inputs.flips[rows],
+        raw_K=None if inputs.raw_K is None else inputs.raw_K[rows],
+    )
+
+
+def step_gradients(
+    working: DepthPoseModel,
+    context: DepthPoseModel,
+    inputs: StepInputs,
+    settings: LossSettings,
+    crop_seed: int,
+    memory_flips: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """The four gradients (module docstring) of one step's batch, flattened in ``working.named_parameters()``
+    order, and the step's ``L_depth`` and ``beta L_STC``.
+
+    Args:
+        working: the student, put in train mode here (as a training step has it).
+        context: the teacher (its mode is set by ``settings.context_bn``, as in training).
+        inputs: the prepared batch; its last ``inputs.n_memory`` rows are ``X_M`` (> 0).
+        settings: the run's loss settings with ``beta > 0``.
+        crop_seed: seed of Algorithm 1's crop windows.
+        memory_flips: the mirroring of the memory-only STC pass (``stc_pass = "memory"``), or None.
+    """
+    if settings.beta <= 0 or inputs.n_memory == 0:
+        raise ConfigError("stc_gradient: needs beta > 0 and a memory batch")
+    params = [p for p in working.parameters() if p.requires_grad]
+    working.train()
+
+    def total(batch: StepInputs, use_stc: bool) -> dict[str, torch.Tensor]:
+        rng = np.random.default_rng(crop_seed)
+        flips = memory_flips if batch.n_memory else None
+        return compute_losses(working, context, batch, settings, use_stc, rng, memory_flips=flips)
+
+    with_stc = total(inputs, True)
+    g_total = _grad(with_stc["total"], params)
+    g_depth = _grad(total(inputs, False)["total"], params)
+    b = inputs.net_frames.shape[0] - inputs.n_memory
+    return {
+        "depth": g_depth,
+        "stc": g_total - g_depth,
+        "stream": _grad(total(_rows(inputs, slice(0, b)), False)["total"], params),
+        "memory": _grad(total(_rows(inputs, slice(b, None)), False)["total"], params),
+        "l_depth": float(with_stc["depth"]),
+        "beta_l_stc": settings.beta * float(with_stc["stc"]),
+    }
+
+
+def _cos(a: torch.Tensor, b: torch.Tensor) -> float:
+    na, nb = float(a.norm()), float(b.norm())
+    return float(a @ b) / (na * nb) if na > 0 and nb > 0 else float("nan")
+
+
+def part_slices(working: DepthPoseModel) -> dict[str, slice]:
+    """The slice of the flattened gradient that holds each part of :data:`PARTS` present in ``working``."""
+    out: dict[str, list[int]] = {}
+    at = 0
+    for name, p in working.named_parameters():
+        if not p.requires_grad:
+            continue
+        part = next((q for q in PARTS if name.startswith(q + ".")), "other")
+        lo_hi = out.setdefault(part, [at, at])
+        if lo_hi[1] != at:  # parameters of a part are contiguous in named_parameters(); say so if not
+            raise ConfigError(f"stc_gradient: the parameters of {part} are not contiguous")
+        lo_hi[1] = at + p.numel()
+        at += p.numel()
+    return {k: slice(lo, hi) for k, (lo, hi) in out.items()}
+
+
+def step_row(g: dict[str, Any], parts: dict[str, slice]) -> dict[str, Any]:
+    """One step's numbers: norms, ``|stc| / |depth|`` (all and per part), cosines of ``stc`` with the rest."""
+    norm = {t: float(g[t].norm()) for t in TERMS}
+    return {
+        "l_depth": g["l_depth"],
+        "beta_l_stc": g["beta_l_stc"],
+        "norm": norm,
+        "ratio": norm["stc"] / norm["depth"],
+        "part_ratio": {
+            k: float(g["stc"][s].norm()) / max(float(g["depth"][s].norm()), 1e-30) for k, s in parts.items()
+        },
+        "cos": {t: _cos(g["stc"], g[t]) for t in ("depth", "stream", "memory")},
+        "cos_stream_memory": _cos(g["stream"], g["memory"]),
+    }
+
+
+def mean_row(grads: list[dict[str, Any]], parts: dict[str, slice]) -> dict[str, Any]:
+    """:func:`step_row` of the gradients averaged over the steps, and each term's consistency
+    ``|mean g| / mean |g|`` (1: every step pulls the same way; ~ 1/sqrt(steps): noise)."""
+    mean = {t: torch.stack([g[t] for g in grads]).mean(0) for t in TERMS}
+    row = step_row({**mean, "l_depth": float("nan"), "beta_l_stc": float("nan")}, parts)
+    del row["l_depth"], row["beta_l_stc"]
+    row["consistency"] = {
+        t: float(mean[t].norm()) / float(np.mean([float(g[t].norm()) for g in grads])) for t in TERMS
+    }
+    return row
+
+
+def _quartiles(values: Sequence[float]) -> list[float]:
+    return [float(v) for v in np.quantile(np.asarray(values, float), [0.25, 0.5, 0.75])]
+
+
+def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Quartiles ``[q25, median, q75]`` over the steps of every number of :func:`step_row`."""
+
+    def walk(key: Sequence[str]) -> Any:
+        first = rows[0]
+        for k in key:
+            first = first[k]
+        if isinstance(first, dict):
+            return {k: walk([*key, k]) for k in first}
+        values = []
+        for r in rows:
+            v = r
+            for k in key:
+                v = v[k]
+            values.append(v)
+        return _quartiles(values)
+
+    return {k: walk([k]) for k in rows[0]}
+
+
+def measure(
+    run: Run,
+    task_name: str | None,
+    steps: int,
+    seed: int,
+    beta: float | None = None,
+    data_root: str | None = None,
+) -> dict[str, Any]:
+    """The report of ``steps`` rebuilt steps at ``run``'s checkpoint (module docstring)."""
+    cfg = run.config
+    if run.context is None or not run.buffers or len(run.buffers[0]) == 0:
+        raise ConfigError(
+            "run: no context model or an empty replay buffer; this tool needs a run with replay and a "
+            "context model (ER / ContextDepth, MonoDepthCL)"
+        )
+    beta = cfg.method.beta if beta is None else beta
+    if beta <= 0:
+        raise ConfigError(
+            f"--beta: this run has no STC (method.beta = {cfg.method.beta}); pass --beta > 0 to measure the "
+            "pull its context model would exert"
+        )
+    if steps < 1:
+        raise ConfigError(f"--steps: expected an integer >= 1, got {steps}")
+    settings = dataclasses.replace(LossSettings.of(cfg), beta=beta)
+    task = synthetic_task_of_run(run, task_name, "train", data_root)
+    working, context = run.working, run.context
+    context.requires_grad_(False)
+    buffer, parts = run.buffers[0], part_slices(working)
+    b, m = cfg.train.batch_size, min(cfg.train.memory_batch_size, len(run.buffers[0]))
+    rows, grads = [], []
+    for i in range(steps):
+        rng = np.random.default_rng([seed, i])
+        stream = task.batch(rng.choice(len(task), size=min(b, len(task)), replace=False))
+        memory = buffer.sample(m, rng)
+        inputs = prepare_inputs(stream, memory, rng, cfg.data.jitter, cfg.data.flip)
+        flips = None
+        if settings.stc_pass == "memory":
+            flips = (rng.random(m) < 0.5) if cfg.data.flip else np.zeros(m, bool)
+        g = step_gradients(working, context, inputs, settings, int(rng.integers(2**32)), flips)
+        rows.append(step_row(g, parts))
+        grads.append({t: g[t] for t in TERMS})
+    return {
+        "task": task.name,
+        "steps": steps,
+        "seed": seed,
+        "beta": beta,
+        "run_beta": cfg.method.beta,
+        "batch": {"stream": b, "memory": m, "buffer": len(buffer)},
+        "checkpoint": dict(run.progress),
+        "per_step": summarise(rows),
+        "mean_gradient": mean_row(grads, parts),
+    }
+
+
+def _q(v: list[float], fmt: str = ".3f") -> str:
+    return f"{v[1]:{fmt}} [{v[0]:{fmt}}, {v[2]:{fmt}}]"
+
+
+def to_markdown(r: dict[str, Any]) -> str:
+    s, mg = r["per_step"], r["mean_gradient"]
+    beta = f"beta = {r['beta']:g}" + (
+        "" if r["beta"] == r["run_beta"] else f" (the run's: {r['run_beta']:g})"
+    )
+    lines = [
+        f"# The STC's pull at {r['run']} ({r['model']} model)",
+        "",
+        f"{r['steps']} rebuilt steps on {r['task']} (train split) + the run's buffer ({r['batch']['buffer']} "
+        f"samples; batches {r['batch']['stream']} + {r['batch']['memory']}), {beta}, seed {r['seed']}; "
+        f"checkpoint at task {r['checkpoint'].get('task')}, "
+        f"global step {r['checkpoint'].get('global_step')}. "
+        "Per step: median [q25, q75].",
+        "",
+        "| quantity | per step | gradient averaged over the steps |",
+        "|---|---|---|",
+        f"| L_depth / beta L_STC | {_q(s['l_depth'], '.4f')} / {_q(s['beta_l_stc'], '.2e')} | |",
+        f"| \\|stc\\| / \\|depth\\| | {_q(s['ratio'])} | {mg['ratio']:.3f} |",
+        f"| cos(stc, depth) | {_q(s['cos']['depth'])} | {mg['cos']['depth']:+.3f} |",
+        f"| cos(stc, stream) | {_q(s['cos']['stream'])} | {mg['cos']['stream']:+.3f} |",
+        f"| cos(stc, memory) | {_q(s['cos']['memory'])} | {mg['cos']['memory']:+.3f} |",
+        f"| cos(stream, memory) | {_q(s['cos_stream_memory'])} | {mg['cos_stream_memory']:+.3f} |",
+    ]
+    for t in TERMS:
+        lines.append(
+            f"| \\|{t}\\| (consistency \\|mean\\| / mean \\|g\\|) | {_q(s['norm'][t], '.3e')} | "
+            f"{mg['consistency'][t]:.3f} |"
+        )
+    lines += ["", "| part | \\|stc\\| / \\|depth\\| per step | averaged gradient |", "|---|---|---|"]
+    for part, v in s["part_ratio"].items():
+        lines.append(f"| {part} | {_q(v)} | {mg['part_ratio'][part]:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = diagnostic_parser(__doc__, model=False)
+    p.add_argument("--task", help="the synthetic task of the stream batches (default: the run's last)")
+    p.add_argument("--steps", type=int, default=16, help="rebuilt steps (default 16)")
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of the batches, augmentation and crops (default 0)"
+    )
+    p.add_argument("--beta", type=float, help="the STC's weight (default: the run's method.beta)")
+    args = p.parse_args(argv)
+
+    def build(run: Run, model: DepthPoseModel) -> dict[str, Any]:
+        return measure(run, args.task, args.steps, args.seed, args.beta, args.data_root)
+
+    return run_diagnostic(args, "stc_gradient", build, to_markdown)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
