@@ -24,15 +24,19 @@ A run without the STC (ER, whose context model is ContextDepth's) is measured wi
 context model would exert.
 
     python benchmarks/stc_gradient.py runs/table2/monodepthcl-buffer8-seed0
+    python benchmarks/stc_gradient.py --table DIR1/stc_gradient.json DIR2/stc_gradient.json   # one line each
 
 Writes ``stc_gradient.json`` and ``stc_gradient.md`` into ``--out`` (default: the run directory).
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import json
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -278,7 +282,46 @@ def to_markdown(r: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def reports_table(reports: dict[str, dict[str, Any]]) -> str:
+    """One line per report (``name -> stc_gradient.json``): the averaged-gradient ratio and cosines, the
+    per-step median ratio and cosine with the stream, and the beta L_STC against L_depth."""
+    lines = [
+        "| run | beta L_STC / L_depth | \\|stc\\| / \\|depth\\| per step | "
+        "averaged: \\|stc\\| / \\|depth\\| | cos(stc, depth) | cos(stc, stream) | cos(stc, memory) | "
+        "cos(stream, memory) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in reports.items():
+        s, mg = r["per_step"], r["mean_gradient"]
+        c = mg["cos"]
+        lines.append(
+            f"| {name} | {s['beta_l_stc'][1] / s['l_depth'][1]:.2e} | {_q(s['ratio'])} | {mg['ratio']:.3f} | "
+            f"{c['depth']:+.2f} | {c['stream']:+.2f} | {c['memory']:+.2f} | {mg['cos_stream_memory']:+.2f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def table_main(argv: list[str]) -> int:
+    """``--table REPORT.json ...``: :func:`reports_table` of written reports, each named by its folder."""
+    p = argparse.ArgumentParser(prog="stc_gradient.py --table")
+    p.add_argument("reports", nargs="+", help="stc_gradient.json files")
+    args = p.parse_args(argv)
+    reports = {}
+    for path in map(Path, args.reports):
+        try:
+            reports[path.parent.name] = json.loads(path.read_text())
+            reports[path.parent.name]["mean_gradient"]["cos"]["stream"]  # a report, or a KeyError
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            print(f"error: {path}: not a readable stc_gradient report ({exc})", file=sys.stderr)
+            return 2
+    print(reports_table(reports), end="")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["--table"]:
+        return table_main(argv[1:])
     p = diagnostic_parser(__doc__, model=False)
     p.add_argument("--task", help="the synthetic task of the stream batches (default: the run's last)")
     p.add_argument("--steps", type=int, default=16, help="rebuilt steps (default 16)")

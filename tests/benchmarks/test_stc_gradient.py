@@ -146,3 +146,22 @@ def test_on_trained_runs_end_to_end(tmp_path, expect_clean_errors, monkeypatch):
     er = json.loads((runs["er"] / "stc_gradient.json").read_text())
     assert er["beta"] == 0.1 and er["run_beta"] == 0.0 and er["task"] == "vkitti2"
     expect_clean_errors(sg.main, [([str(runs["er"]), "--beta", "0.1", "--steps", "0"], "--steps")])
+
+
+def test_the_table_of_written_reports(tmp_path, capsys):
+    parts = {"depth.encoder": slice(0, 2)}
+    e1, e2 = torch.tensor([1.0, 0.0], dtype=torch.float64), torch.tensor([0.0, 1.0], dtype=torch.float64)
+    g = {"depth": 2 * e1, "stc": e1 + e2, "stream": e1, "memory": -e1, "l_depth": 0.5, "beta_l_stc": 0.01}
+    report = {
+        "per_step": sg.summarise([sg.step_row(g, parts)] * 3),
+        "mean_gradient": sg.mean_row([g] * 3, parts),
+    }
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "stc_gradient.json").write_text(json.dumps(report))
+    assert sg.main(["--table", str(tmp_path / "a" / "stc_gradient.json")]) == 0
+    line = capsys.readouterr().out.splitlines()[2]
+    # |stc| / |depth| = sqrt(2) / 2; cos(stc, depth) = cos(stc, stream) = 1 / sqrt(2) = -cos(stc, memory)
+    assert line == "| a | 2.00e-02 | 0.707 [0.707, 0.707] | 0.707 | +0.71 | +0.71 | -0.71 | -1.00 |"
+    (tmp_path / "b.json").write_text("{}")
+    assert sg.main(["--table", str(tmp_path / "b.json")]) == 2
+    assert "not a readable stc_gradient report" in capsys.readouterr().err
