@@ -42,7 +42,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from minidepthcl.continual.step import LossSettings, StepInputs, compute_losses, prepare_inputs
+from minidepthcl.continual.step import (
+    LossSettings,
+    StepInputs,
+    compute_losses,
+    memory_flips,
+    prepare_inputs,
+)
 from minidepthcl.diagnostics import diagnostic_parser, run_diagnostic, synthetic_task_of_run
 from minidepthcl.errors import ConfigError
 from minidepthcl.experiment import Run
@@ -138,12 +144,10 @@ def part_slices(working: DepthPoseModel) -> dict[str, slice]:
     return {k: slice(lo, hi) for k, (lo, hi) in out.items()}
 
 
-def step_row(g: dict[str, Any], parts: dict[str, slice]) -> dict[str, Any]:
-    """One step's numbers: norms, ``|stc| / |depth|`` (all and per part), cosines of ``stc`` with the rest."""
+def _geometry(g: dict[str, torch.Tensor], parts: dict[str, slice]) -> dict[str, Any]:
+    """Norms, ``|stc| / |depth|`` (all and per part), cosines of ``stc`` with the rest, of four gradients."""
     norm = {t: float(g[t].norm()) for t in TERMS}
     return {
-        "l_depth": g["l_depth"],
-        "beta_l_stc": g["beta_l_stc"],
         "norm": norm,
         "ratio": norm["stc"] / norm["depth"],
         "part_ratio": {
@@ -154,16 +158,19 @@ def step_row(g: dict[str, Any], parts: dict[str, slice]) -> dict[str, Any]:
     }
 
 
+def step_row(g: dict[str, Any], parts: dict[str, slice]) -> dict[str, Any]:
+    """One step's numbers: its ``L_depth`` and ``beta L_STC`` and the geometry of its gradients."""
+    return {"l_depth": g["l_depth"], "beta_l_stc": g["beta_l_stc"]} | _geometry(g, parts)
+
+
 def mean_row(grads: list[dict[str, Any]], parts: dict[str, slice]) -> dict[str, Any]:
-    """:func:`step_row` of the gradients averaged over the steps, and each term's consistency
+    """The geometry of the gradients averaged over the steps, and each term's consistency
     ``|mean g| / mean |g|`` (1: every step pulls the same way; ~ 1/sqrt(steps): noise)."""
     mean = {t: torch.stack([g[t] for g in grads]).mean(0) for t in TERMS}
-    row = step_row({**mean, "l_depth": float("nan"), "beta_l_stc": float("nan")}, parts)
-    del row["l_depth"], row["beta_l_stc"]
-    row["consistency"] = {
+    consistency = {
         t: float(mean[t].norm()) / float(np.mean([float(g[t].norm()) for g in grads])) for t in TERMS
     }
-    return row
+    return _geometry(mean, parts) | {"consistency": consistency}
 
 
 def _quartiles(values: Sequence[float]) -> list[float]:
@@ -171,23 +178,11 @@ def _quartiles(values: Sequence[float]) -> list[float]:
 
 
 def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Quartiles ``[q25, median, q75]`` over the steps of every number of :func:`step_row`."""
-
-    def walk(key: Sequence[str]) -> Any:
-        first = rows[0]
-        for k in key:
-            first = first[k]
-        if isinstance(first, dict):
-            return {k: walk([*key, k]) for k in first}
-        values = []
-        for r in rows:
-            v = r
-            for k in key:
-                v = v[k]
-            values.append(v)
-        return _quartiles(values)
-
-    return {k: walk([k]) for k in rows[0]}
+    """Quartiles ``[q25, median, q75]`` over the steps of every number of :func:`step_row` (nested alike)."""
+    return {
+        k: summarise([r[k] for r in rows]) if isinstance(v, dict) else _quartiles([r[k] for r in rows])
+        for k, v in rows[0].items()
+    }
 
 
 def measure(
@@ -225,9 +220,7 @@ def measure(
         stream = task.batch(rng.choice(len(task), size=min(b, len(task)), replace=False))
         memory = buffer.sample(m, rng)
         inputs = prepare_inputs(stream, memory, rng, cfg.data.jitter, cfg.data.flip)
-        flips = None
-        if settings.stc_pass == "memory":
-            flips = (rng.random(m) < 0.5) if cfg.data.flip else np.zeros(m, bool)
+        flips = memory_flips(settings, inputs.n_memory, cfg.data.flip, rng)
         g = step_gradients(working, context, inputs, settings, int(rng.integers(2**32)), flips)
         rows.append(step_row(g, parts))
         grads.append({t: g[t] for t in TERMS})

@@ -179,6 +179,17 @@ def memory_rows(
     )
 
 
+def memory_flips(
+    settings: LossSettings, n_memory: int, flip: bool, rng: np.random.Generator
+) -> np.ndarray | None:
+    """The memory-only STC pass's own mirroring of X_M ``(n_memory,)`` bool (``stc_pass = "memory"``, the
+    authors' flip; all False without ``data.flip``), drawn from ``rng`` only then; None where that pass does
+    not run (no memory rows, the shared pass, or no STC)."""
+    if n_memory == 0 or settings.stc_pass != "memory" or settings.beta <= 0:
+        return None
+    return (rng.random(n_memory) < 0.5) if flip else np.zeros(n_memory, bool)
+
+
 def compute_losses(
     working: Callable[..., Any],
     context: DepthPoseModel | None,

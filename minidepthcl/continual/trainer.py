@@ -45,7 +45,7 @@ from minidepthcl.config import (
 from minidepthcl.continual import distributed
 from minidepthcl.continual.buffer import ReservoirBuffer
 from minidepthcl.continual.oracle import objective_for
-from minidepthcl.continual.step import LossSettings, StepInputs, prepare_inputs
+from minidepthcl.continual.step import LossSettings, StepInputs, memory_flips, prepare_inputs
 from minidepthcl.data.tasks import ConcatTask, TaskSource
 from minidepthcl.errors import CheckpointError, ConfigError, DivergedError
 from minidepthcl.evaluation.evaluate import per_image_errors
@@ -378,12 +378,10 @@ class Trainer:
         return out
 
     def _memory_flips(self, inputs: StepInputs, n: int) -> np.ndarray | None:
-        """The memory-only STC pass's own mirroring of X_M (``method.stc_pass = "memory"``, the authors'
-        flip), or None where that pass does not run."""
-        cfg, m = self.cfg, inputs.n_memory
-        if m == 0 or cfg.method.stc_pass != "memory" or cfg.method.beta <= 0:
-            return None
-        return (self._rng(MEMORY_FLIP, n).random(m) < 0.5) if cfg.data.flip else np.zeros(m, bool)
+        """:func:`~minidepthcl.continual.step.memory_flips` of step ``n`` from its own stream."""
+        return memory_flips(
+            self.loss_settings, inputs.n_memory, self.cfg.data.flip, self._rng(MEMORY_FLIP, n)
+        )
 
     def ema_states(self) -> tuple[Any, Any]:
         """What the EMA averages, (context, working): the whole models (parameters and BatchNorm statistics,
