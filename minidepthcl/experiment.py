@@ -165,6 +165,7 @@ def train_run(
     first_task_out: str | Path | None = None,
     start_from: str | Path | None = None,
     val_tasks: list[TaskSource] | None = None,
+    on_epoch_end: Callable[[Trainer, int, int], None] | None = None,
 ) -> dict[str, Any]:
     """Train one configuration and write ``results.json``, ``table.md`` and the figures into ``out_dir``.
 
@@ -176,7 +177,8 @@ def train_run(
     :func:`~minidepthcl.io.run_lock` throughout (a second writer fails at once) and first removes the
     temporary files a killed writer left. ``first_task_out`` keeps a copy of the end-of-first-task
     checkpoint there; ``start_from`` (not with ``resume``) starts at the second task from such a copy written
-    by a run with the same first task (:meth:`Trainer.start_after_first_task`).
+    by a run with the same first task (:meth:`Trainer.start_after_first_task`). ``on_epoch_end`` is the
+    trainer's hook (a diagnostic that must leave the run as it is: ``benchmarks/stc_gradient.py --during``).
     """
     if resume and start_from is not None:
         raise ValueError("start_from: a resumed run continues from its own checkpoint")
@@ -184,6 +186,7 @@ def train_run(
     check_run_dir(out_dir, resume)
     options = {"resume": resume, "quiet": quiet, "stop_after_step": stop_after_step, "log": log}
     options["val_tasks"] = val_tasks
+    options["on_epoch_end"] = on_epoch_end
     with writing_run(out_dir, resume):
         return _train(cfg, out_dir, train_tasks, test_tasks, first_task_out, start_from, **options)
 
@@ -228,6 +231,7 @@ def _train(
     stop_after_step: int | None,
     log: Callable[[str], None] | None,
     val_tasks: list[TaskSource] | None,
+    on_epoch_end: Callable[[Trainer, int, int], None] | None,
 ) -> dict[str, Any]:
     make_dir(out_dir)
     if cfg.threads > 0:
@@ -242,6 +246,7 @@ def _train(
         log=log,
         first_task_out=first_task_out,
         val_tasks=val_tasks,
+        on_epoch_end=on_epoch_end,
     )
     if resume:
         trainer.resume()

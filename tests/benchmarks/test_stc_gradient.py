@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
 import itertools
@@ -16,7 +17,7 @@ import pytest
 import torch
 from bench_loader import load_benchmark
 
-from minidepthcl.config import build_config
+from minidepthcl.config import build_config, to_dict
 from minidepthcl.continual.step import LossSettings, prepare_inputs
 from minidepthcl.models import DepthPoseModel
 
@@ -165,3 +166,78 @@ def test_the_table_of_written_reports(tmp_path, capsys):
     (tmp_path / "b.json").write_text("{}")
     assert sg.main(["--table", str(tmp_path / "b.json")]) == 2
     assert "not a readable stc_gradient report" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------------- --during (training)
+def test_untouched_restores_batchnorm_statistics_modes_and_the_torch_random_state(models):
+    _, working = models
+    model = copy.deepcopy(working).eval()
+    before = copy.deepcopy(model.state_dict())
+    rng_before = torch.get_rng_state()
+    with sg.untouched(model):
+        model.train()
+        model.depth(torch.rand(2, 3, H, W))  # train mode: running statistics move
+        torch.rand(3)  # the global stream moves
+        moved = any(not torch.equal(v, model.state_dict()[k]) for k, v in before.items())
+    assert moved  # else the restore below proves nothing
+    assert not model.training and not any(m.training for m in model.modules())
+    assert all(torch.equal(v, model.state_dict()[k]) for k, v in before.items())
+    assert torch.equal(torch.get_rng_state(), rng_before)
+
+
+def test_first_difference_names_the_path():
+    a = {"models": {"working": {"matrix": [[0.5, float("nan")], [0.25, 0.125]]}}, "losses": [1.0]}
+    assert sg.first_difference(a, copy.deepcopy(a)) is None  # NaN counts as equal to NaN
+    b = copy.deepcopy(a)
+    b["models"]["working"]["matrix"][1][0] = 0.2500001
+    assert sg.first_difference(a, b) == "/models/working/matrix/1/0"
+    assert sg.first_difference(a, {"models": a["models"]}) == "/losses"
+    assert sg.first_difference([1, 2], [1]) == " (length 2 vs 1)"
+
+
+def test_during_refuses_bad_arguments_by_name(tmp_path, expect_clean_errors):
+    nct = {"format": "minidepthcl-results", "config": to_dict(build_config("smoke", "nct"))}
+    mdcl = nct | {"config": to_dict(build_config("smoke", "monodepthcl"))}
+    for name, doc in (("nct", nct), ("mdcl", mdcl)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "results.json").write_text(json.dumps(doc))
+    n_epochs = build_config("smoke", "monodepthcl").train.epochs_per_task
+    out = str(tmp_path / "out")
+    expect_clean_errors(
+        sg.main,
+        [
+            (["--during", str(tmp_path / "nct"), "--out", out], "no context model"),
+            (["--during", str(tmp_path / "mdcl"), "--out", out, "--epochs", "0"], f"in 1..{n_epochs}"),
+            (["--during", str(tmp_path / "mdcl"), "--out", out, "--steps", "0"], "--steps"),
+            (["--during", str(tmp_path / "missing"), "--out", out], "missing"),
+        ],
+    )
+    assert not (tmp_path / "out").exists()  # refused before anything is trained or written
+
+
+@pytest.mark.slow  # trains a smoke MonoDepthCL run three times (~40 s): CI's second step
+def test_during_retrains_the_same_run_and_measures_inside_it(tmp_path, monkeypatch, capsys):
+    data = tmp_path / "data"
+    env = {**os.environ, "MINIDEPTHCL_DATA": str(data), "OMP_NUM_THREADS": "1"}
+    monkeypatch.setenv("MINIDEPTHCL_DATA", str(data))
+    like = tmp_path / "like"
+    train = [sys.executable, "-m", "minidepthcl", "train", "--preset", "smoke", "--method", "monodepthcl"]
+    train += ["--tasks", "vkitti2", "nyuv2", "--threads", "1", "--quiet", "--out", str(like)]
+    subprocess.run(train, env=env, check=True, capture_output=True, text=True, timeout=600)
+    epochs = build_config("smoke", "monodepthcl").train.epochs_per_task
+    argv = ["--during", str(like), "--steps", "2", "--epochs", "1", str(epochs)]
+    assert sg.main([*argv, "--out", str(tmp_path / "during")]) == 0
+    r = json.loads((tmp_path / "during" / "stc_gradient_during.json").read_text())
+    assert r["same_run"] == {"equal": True, "differs_at": None}
+    assert [(m["task"], m["task_name"], m["epoch"]) for m in r["measurements"]] == sorted(
+        {(2, "nyuv2", 1), (2, "nyuv2", epochs)}
+    )  # the first task has no memory to measure on
+    assert all(m["mean_gradient"]["ratio"] > 0 for m in r["measurements"])
+    assert "the retrained run equals it" in capsys.readouterr().out
+    # the check can fail: without the restore, the measurement's train-mode passes move the working model's
+    # BatchNorm statistics, and the run that goes on from them is another run
+    monkeypatch.setattr(sg, "untouched", lambda *models: contextlib.nullcontext())
+    assert sg.main([*argv, "--out", str(tmp_path / "unrestored")]) == 0
+    bad = json.loads((tmp_path / "unrestored" / "stc_gradient_during.json").read_text())
+    assert not bad["same_run"]["equal"] and bad["same_run"]["differs_at"].startswith("models")
+    assert "warning: the retrained run differs" in capsys.readouterr().err
