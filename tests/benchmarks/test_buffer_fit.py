@@ -1,0 +1,93 @@
+"""benchmarks/buffer_fit.py: which triplets a run's buffer holds, and how well the run fits them."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from bench_loader import load_benchmark
+
+from minidepthcl.continual.buffer import ReservoirBuffer
+from minidepthcl.data.tasks import TaskData
+
+bf = load_benchmark("buffer_fit")
+
+
+def _task(n_seq: int = 3, T: int = 5, seed: int = 0) -> TaskData:
+    g = torch.Generator().manual_seed(seed)
+    frames = (torch.rand(n_seq, T, 3, 4, 6, generator=g) * 255).to(torch.uint8)
+    index = torch.tensor([[s, t] for s in range(n_seq) for t in range(1, T - 1)])
+    return TaskData("kitti", 1, frames, torch.eye(3).expand(n_seq, 3, 3).clone(), index)
+
+
+def test_each_buffered_sample_is_found_as_its_triplet():
+    task = _task()
+    buffer = ReservoirBuffer(4, (3, 3, 4, 6))
+    held = [7, 2, 7, 0]  # a triplet may sit in two slots (offered once per epoch)
+    for i in held:
+        buffer.add(task.batch([i]), np.random.default_rng(0))  # a reservoir below capacity keeps everything
+    assert bf.buffered_triplets(buffer.frames[: len(buffer)], task) == held
+    # neighbouring triplets share two frames: only all three frames together identify one
+    assert bf.buffered_triplets(task.batch([1, 2])["frames"], task) == [1, 2]
+
+
+def test_a_sample_from_other_data_is_a_named_error():
+    task, other = _task(seed=0), _task(seed=1)
+    with pytest.raises(bf.DataError, match="slot 1 matches no training triplet of kitti"):
+        bf.buffered_triplets(torch.cat([task.batch([3])["frames"], other.batch([3])["frames"]]), task)
+
+
+def test_a_run_without_replay_is_a_named_error(smoke_run, monkeypatch, expect_clean_errors):
+    run_dir, env = smoke_run  # NCT
+    monkeypatch.setenv("MINIDEPTHCL_DATA", env["MINIDEPTHCL_DATA"])
+    expect_clean_errors(bf.main, [([str(run_dir)], "no replay buffer")])
+
+
+def test_the_table_line_by_hand(tmp_path, capsys):
+    row = {"task": "kitti", "slots": 3, "triplets": [4, 4, 9]}
+    row["working"] = {k: {"abs_rel": v, "a1": 0.5} for k, v in zip(bf.SETS, (0.125, 0.25, 0.5))}
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+        report = {"seed": 0, "buffer_size": 3, "tasks": [row]}
+        (tmp_path / name / "buffer_fit.json").write_text(json.dumps(report))
+    assert (
+        bf.main(["--table", str(tmp_path / "a" / "buffer_fit.json"), str(tmp_path / "b" / "buffer_fit.json")])
+        == 0
+    )
+    out = capsys.readouterr().out.splitlines()
+    assert out[2] == "| a | kitti | 3 (2) | 0.125 | 0.250 | 0.500 | +0.125 |"
+    assert out[-1] == "seed 0, buffer 3: the same triplets"
+    (tmp_path / "c.json").write_text("{}")
+    assert bf.main(["--table", str(tmp_path / "c.json")]) == 2
+    assert "not a readable buffer_fit report" in capsys.readouterr().err
+
+
+@pytest.mark.slow  # trains smoke ER and MonoDepthCL runs (~30 s): CI's second step
+def test_er_and_monodepthcl_of_one_seed_hold_the_same_triplets(tmp_path, monkeypatch, capsys):
+    env = {**os.environ, "MINIDEPTHCL_DATA": str(tmp_path / "data"), "OMP_NUM_THREADS": "1"}
+    monkeypatch.setenv("MINIDEPTHCL_DATA", env["MINIDEPTHCL_DATA"])
+    reports = []
+    for method in ("er", "monodepthcl"):
+        out = tmp_path / method
+        train = [sys.executable, "-m", "minidepthcl", "train", "--preset", "smoke", "--method", method]
+        train += ["--tasks", "vkitti2", "nyuv2", "--threads", "1", "--quiet", "--out", str(out)]
+        subprocess.run(train, env=env, check=True, capture_output=True, text=True, timeout=600)
+        assert bf.main([str(out)]) == 0
+        reports.append(json.loads((out / "buffer_fit.json").read_text()))
+    er, mdcl = reports
+    assert [t["triplets"] for t in er["tasks"]] == [t["triplets"] for t in mdcl["tasks"]]
+    assert sum(t["slots"] for t in er["tasks"]) == er["buffer_size"]  # the buffer is full
+    assert [t["task"] for t in er["tasks"]] == ["vkitti2", "nyuv2"]
+    results = json.loads((tmp_path / "er" / "results.json").read_text())
+    test_row = results["models"]["working"]["matrices"]["abs_rel"][-1]
+    for t, cell in zip(er["tasks"], test_row):  # the test split's score is the matrix's last row
+        assert t["working"]["test"]["abs_rel"] == pytest.approx(cell, rel=1e-9)
+        assert 0 < t["working"]["buffer"]["abs_rel"] < 1 and 0 < t["working"]["rest"]["abs_rel"] < 1
+    capsys.readouterr()
+    assert bf.main(["--table", *(str(tmp_path / m / "buffer_fit.json") for m in ("er", "monodepthcl"))]) == 0
+    assert capsys.readouterr().out.splitlines()[-1].endswith("the same triplets")
