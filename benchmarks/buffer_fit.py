@@ -166,13 +166,14 @@ def table_main(argv: list[str]) -> int:
             print(f"error: {path}: not a readable buffer_fit report ({exc})", file=sys.stderr)
             return 2
         lines += rows
-        held.setdefault(key, set()).add(json.dumps([t["triplets"] for t in r["tasks"]]))
+        held.setdefault(key, []).append(json.dumps([t["triplets"] for t in r["tasks"]]))
     print("\n".join(lines))
     for (seed, size), kinds in sorted(held.items()):
-        print(
-            f"seed {seed}, buffer {size}: "
-            + ("the same triplets" if len(kinds) == 1 else "DIFFERENT triplets")
+        n = len(kinds)
+        verdict = (
+            "one run" if n == 1 else "DIFFERENT triplets" if len(set(kinds)) > 1 else "the same triplets"
         )
+        print(f"seed {seed}, buffer {size}: {verdict}" + (f" ({n} runs)" if n > 1 else ""))
     return 0
 
 

@@ -61,7 +61,14 @@ def test_the_table_line_by_hand(tmp_path, capsys):
     )
     out = capsys.readouterr().out.splitlines()
     assert out[2] == "| a | kitti | 3 (2) | 0.125 | 0.250 | 0.500 | +0.125 |"
-    assert out[-1] == "seed 0, buffer 3: the same triplets"
+    assert out[-1] == "seed 0, buffer 3: the same triplets (2 runs)"
+    assert bf.main(["--table", str(tmp_path / "a" / "buffer_fit.json")]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == "seed 0, buffer 3: one run"
+    (tmp_path / "d").mkdir()
+    other = {"seed": 0, "buffer_size": 3, "tasks": [row | {"triplets": [4, 5, 9]}]}
+    (tmp_path / "d" / "buffer_fit.json").write_text(json.dumps(other))
+    assert bf.main(["--table", *(str(tmp_path / n / "buffer_fit.json") for n in "abd")]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == "seed 0, buffer 3: DIFFERENT triplets (3 runs)"
     (tmp_path / "c.json").write_text("{}")
     assert bf.main(["--table", str(tmp_path / "c.json")]) == 2
     assert "not a readable buffer_fit report" in capsys.readouterr().err
@@ -90,4 +97,4 @@ def test_er_and_monodepthcl_of_one_seed_hold_the_same_triplets(tmp_path, monkeyp
         assert 0 < t["working"]["buffer"]["abs_rel"] < 1 and 0 < t["working"]["rest"]["abs_rel"] < 1
     capsys.readouterr()
     assert bf.main(["--table", *(str(tmp_path / m / "buffer_fit.json") for m in ("er", "monodepthcl"))]) == 0
-    assert capsys.readouterr().out.splitlines()[-1].endswith("the same triplets")
+    assert capsys.readouterr().out.splitlines()[-1].endswith("the same triplets (2 runs)")
