@@ -99,7 +99,7 @@ def measure(run: Run, data_root: str | None = None) -> dict[str, Any]:
         held = buffered_triplets(buffer.frames[slots], train)
         distinct = np.unique(held)
         rest = np.setdiff1d(np.arange(len(train)), distinct)
-        row: dict[str, Any] = {"task": name, "slots": len(held), "triplets": sorted(held)}
+        row: dict[str, Any] = {"task": name, "task_id": task_id, "slots": len(held), "triplets": sorted(held)}
         for which, model in models.items():
             row[which] = {
                 "buffer": _scores(model, train, distinct, run.config),
@@ -112,6 +112,7 @@ def measure(run: Run, data_root: str | None = None) -> dict[str, Any]:
         "buffer_size": buffer.capacity,
         "seed": run.config.seed,
         "checkpoint": dict(run.progress),
+        "sequence": names,
         "tasks": tasks,
     }
 
@@ -150,30 +151,77 @@ def to_markdown(r: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def paired(reports: list[dict[str, Any]], a: str, b: str) -> list[str]:
+    """Per buffer size, method ``b`` minus method ``a`` on the old tasks (every task the buffer holds but the
+    sequence's last) of the runs of one seed: per seed the mean over those tasks, then mean ± std over the
+    seeds; and each method's memorisation gap (rest - buffer) alike."""
+    by = {(r["method"], r["buffer_size"], r["seed"]): r for r in reports}
+    lines = [
+        f"| buffer | seeds | {b} - {a}: abs_rel buffer | rest of train | test | rest - buffer, {a} | "
+        f"rest - buffer, {b} |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for size in sorted({k[1] for k in by}):
+        seeds = sorted(s for (m, z, s) in by if m == a and z == size and (b, size, s) in by)
+        if not seeds:
+            continue
+        diff: dict[str, list[float]] = {k: [] for k in (*SETS, "gap_a", "gap_b")}
+        for seed in seeds:
+            ra, rb = by[(a, size, seed)], by[(b, size, seed)]
+            if [t["triplets"] for t in ra["tasks"]] != [t["triplets"] for t in rb["tasks"]]:
+                raise ConfigError(
+                    f"--pair: the {a} and {b} runs of seed {seed}, buffer {size} hold different triplets"
+                )
+            last = len(ra["sequence"]) - 1
+            old = [(ta, tb) for ta, tb in zip(ra["tasks"], rb["tasks"]) if ta["task_id"] != last]
+            for k in SETS:
+                diff[k].append(
+                    np.mean([tb["working"][k]["abs_rel"] - ta["working"][k]["abs_rel"] for ta, tb in old])
+                )
+            for k, side in (("gap_a", 0), ("gap_b", 1)):
+                gaps = [
+                    t[side]["working"]["rest"]["abs_rel"] - t[side]["working"]["buffer"]["abs_rel"]
+                    for t in old
+                ]
+                diff[k].append(np.mean(gaps))
+        cells = [f"{np.mean(v):+.4f} ± {np.std(v):.4f}" for v in diff.values()]
+        lines.append(f"| {size} | {', '.join(map(str, seeds))} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def table_main(argv: list[str]) -> int:
-    """``--table REPORT.json ...``: one line per run and task (working model), and for every seed whether the
-    runs of that seed hold the same triplets."""
+    """``--table REPORT.json ...``: one line per run and task (working model), for every seed whether the runs
+    of that seed hold the same triplets, and with ``--pair A B`` the paired differences (:func:`paired`)."""
     p = argparse.ArgumentParser(prog="buffer_fit.py --table")
     p.add_argument("reports", nargs="+", help="buffer_fit.json files")
+    p.add_argument("--pair", nargs=2, metavar=("A", "B"), help="methods to compare, e.g. er monodepthcl")
     args = p.parse_args(argv)
-    lines, held = list(HEAD), {}
+    lines, held, reports = list(HEAD), {}, []
     for path in map(Path, args.reports):
         try:
             r = json.loads(path.read_text())
             rows = [_line(path.parent.name, t) for t in r["tasks"]]
             key = (r["seed"], r["buffer_size"])
+            r["sequence"], r["method"]  # a report, or a KeyError
         except (OSError, ValueError, KeyError, TypeError) as exc:
             print(f"error: {path}: not a readable buffer_fit report ({exc})", file=sys.stderr)
             return 2
         lines += rows
         held.setdefault(key, []).append(json.dumps([t["triplets"] for t in r["tasks"]]))
-    print("\n".join(lines))
+        reports.append(r)
     for (seed, size), kinds in sorted(held.items()):
         n = len(kinds)
         verdict = (
             "one run" if n == 1 else "DIFFERENT triplets" if len(set(kinds)) > 1 else "the same triplets"
         )
-        print(f"seed {seed}, buffer {size}: {verdict}" + (f" ({n} runs)" if n > 1 else ""))
+        lines.append(f"seed {seed}, buffer {size}: {verdict}" + (f" ({n} runs)" if n > 1 else ""))
+    if args.pair:
+        try:
+            lines += ["", *paired(reports, *args.pair)]
+        except ConfigError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+    print("\n".join(lines))
     return 0
 
 

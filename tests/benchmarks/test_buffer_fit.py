@@ -49,11 +49,11 @@ def test_a_run_without_replay_is_a_named_error(smoke_run, monkeypatch, expect_cl
 
 
 def test_the_table_line_by_hand(tmp_path, capsys):
-    row = {"task": "kitti", "slots": 3, "triplets": [4, 4, 9]}
+    row = {"task": "kitti", "task_id": 0, "slots": 3, "triplets": [4, 4, 9]}
     row["working"] = {k: {"abs_rel": v, "a1": 0.5} for k, v in zip(bf.SETS, (0.125, 0.25, 0.5))}
     for name in ("a", "b"):
         (tmp_path / name).mkdir()
-        report = {"seed": 0, "buffer_size": 3, "tasks": [row]}
+        report = {"method": "er", "seed": 0, "buffer_size": 3, "sequence": ["kitti"], "tasks": [row]}
         (tmp_path / name / "buffer_fit.json").write_text(json.dumps(report))
     assert (
         bf.main(["--table", str(tmp_path / "a" / "buffer_fit.json"), str(tmp_path / "b" / "buffer_fit.json")])
@@ -65,13 +65,43 @@ def test_the_table_line_by_hand(tmp_path, capsys):
     assert bf.main(["--table", str(tmp_path / "a" / "buffer_fit.json")]) == 0
     assert capsys.readouterr().out.splitlines()[-1] == "seed 0, buffer 3: one run"
     (tmp_path / "d").mkdir()
-    other = {"seed": 0, "buffer_size": 3, "tasks": [row | {"triplets": [4, 5, 9]}]}
+    other = report | {"tasks": [row | {"triplets": [4, 5, 9]}]}
     (tmp_path / "d" / "buffer_fit.json").write_text(json.dumps(other))
     assert bf.main(["--table", *(str(tmp_path / n / "buffer_fit.json") for n in "abd")]) == 0
     assert capsys.readouterr().out.splitlines()[-1] == "seed 0, buffer 3: DIFFERENT triplets (3 runs)"
     (tmp_path / "c.json").write_text("{}")
     assert bf.main(["--table", str(tmp_path / "c.json")]) == 2
     assert "not a readable buffer_fit report" in capsys.readouterr().err
+
+
+def _report(method: str, seed: int, old: tuple[float, float], last: float) -> dict:
+    """A report of a two-task sequence whose buffer holds both tasks; ``old``: (buffer, rest) abs_rel on the
+    first task, ``last``: every abs_rel on the second."""
+
+    def row(task_id: int, scores: tuple[float, float, float]) -> dict:
+        sets = {k: {"abs_rel": v, "a1": 0.5} for k, v in zip(bf.SETS, scores)}
+        return {"task": "ab"[task_id], "task_id": task_id, "slots": 1, "triplets": [seed], "working": sets}
+
+    tasks = [row(0, (*old, 0.3)), row(1, (last, last, last))]
+    return {"method": method, "seed": seed, "buffer_size": 2, "sequence": ["a", "b"], "tasks": tasks}
+
+
+def test_paired_differences_by_hand_leave_the_last_task_out():
+    reports = [
+        _report("er", 0, (0.10, 0.20), 0.9),
+        _report("monodepthcl", 0, (0.08, 0.22), 0.1),  # buffer -0.02, rest +0.02; gaps 0.10 and 0.14
+        _report("er", 1, (0.10, 0.20), 0.9),
+        _report("monodepthcl", 1, (0.06, 0.24), 0.5),  # buffer -0.04, rest +0.04; gaps 0.10 and 0.18
+        _report("er", 2, (0.1, 0.2), 0.9),  # no partner: left out
+    ]
+    line = bf.paired(reports, "er", "monodepthcl")[-1]
+    assert line == (
+        "| 2 | 0, 1 | -0.0300 ± 0.0100 | +0.0300 ± 0.0100 | +0.0000 ± 0.0000 | +0.1000 ± 0.0000 | "
+        "+0.1600 ± 0.0200 |"
+    )
+    reports[1]["tasks"][0]["triplets"] = [7]
+    with pytest.raises(bf.ConfigError, match="seed 0, buffer 2 hold different triplets"):
+        bf.paired(reports, "er", "monodepthcl")
 
 
 @pytest.mark.slow  # trains smoke ER and MonoDepthCL runs (~30 s): CI's second step
@@ -98,3 +128,6 @@ def test_er_and_monodepthcl_of_one_seed_hold_the_same_triplets(tmp_path, monkeyp
     capsys.readouterr()
     assert bf.main(["--table", *(str(tmp_path / m / "buffer_fit.json") for m in ("er", "monodepthcl"))]) == 0
     assert capsys.readouterr().out.splitlines()[-1].endswith("the same triplets (2 runs)")
+    files = [str(tmp_path / m / "buffer_fit.json") for m in ("er", "monodepthcl")]
+    assert bf.main(["--table", *files, "--pair", "er", "monodepthcl"]) == 0
+    assert capsys.readouterr().out.splitlines()[-1].startswith(f"| {er['buffer_size']} | 0 | ")
