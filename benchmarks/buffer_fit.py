@@ -59,9 +59,7 @@ def buffered_triplets(frames: torch.Tensor, task: TaskData) -> list[int]:
     Raises:
         DataError: a sample that matches no triplet of ``task`` (the data are not the run's).
     """
-    seq, t = task.index[:, 0], task.index[:, 1]
-    offsets = torch.tensor([-1, 0, 1])
-    where = {_key(task.frames[s, c + offsets]): i for i, (s, c) in enumerate(zip(seq.tolist(), t.tolist()))}
+    where = {_key(f): i for i, f in enumerate(task.batch(np.arange(len(task)))["frames"])}
     out = []
     for slot, sample in enumerate(frames):
         i = where.get(_key(sample))

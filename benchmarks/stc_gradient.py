@@ -265,12 +265,9 @@ def measure(
 ) -> dict[str, Any]:
     """The report of ``steps`` rebuilt steps at ``run``'s checkpoint (module docstring)."""
     cfg = run.config
-    if run.context is None or not run.buffers or len(run.buffers[0]) == 0:
-        raise ConfigError(
-            "run: no context model or an empty replay buffer; this tool needs a run with replay and a "
-            "context model (ER / ContextDepth, MonoDepthCL)"
-        )
     settings = _settings(cfg, beta, steps)
+    if not run.buffers or len(run.buffers[0]) == 0:
+        raise ConfigError("run: its replay buffer is empty at this checkpoint; nothing to replay")
     task = synthetic_task_of_run(run, task_name, "train", data_root)
     run.context.requires_grad_(False)
     state = measure_state(run.working, run.context, run.buffers[0], task, cfg, settings, steps, [seed])
@@ -445,7 +442,7 @@ def during(
     head |= {"beta": settings.beta, "run_beta": cfg.method.beta}
 
     def on_epoch_end(trainer: Trainer, task_idx: int, epoch: int) -> None:
-        if task_idx == 0 or epoch + 1 not in epochs or trainer.buffer is None or len(trainer.buffer) == 0:
+        if task_idx == 0 or epoch + 1 not in epochs:  # after the first task the buffer holds samples
             return
         task = trainer.stream[task_idx]
         with untouched(trainer.working, trainer.context):
