@@ -49,6 +49,18 @@ class Regime:
         (a memory batch is ``min(memory_batch_size, buffer)`` slots without replacement)."""
         return self.steps_per_task * min(self.memory_batch_size, buffer) / buffer
 
+    def memory_share(self, buffer: int) -> float:
+        """The share of the buffer that one memory batch replays, ``min(memory batch, buffer) / buffer``. At 1
+        every step replays the same few samples, which the working model then memorises (docs/regime.md,
+        2026-12-24); the paper's is 0.016-0.16. With the buffer's share of the data kept, it grows as the
+        data shrinks: a scaled benchmark keeps one or the other, not both."""
+        return min(self.memory_batch_size, buffer) / buffer
+
+    def slots_per_task(self, buffer: int) -> float:
+        """Expected stored samples per task at the end of the sequence, ``buffer / tasks``: reservoir sampling
+        keeps every sample seen with the same probability, and every task has as many."""
+        return buffer / self.n_tasks
+
     @property
     def ema_updates(self) -> float:
         """Expected context-model updates per task: nu x steps."""
@@ -146,6 +158,15 @@ def regime_table(columns: dict[str, Regime]) -> str:
         rows.append((label, cells(lambda r, b: f"{b} (≈ paper {r.paper_equivalent(b):,.0f})")))
         rows.append((f"{label}: share of all training samples", cells(lambda r, b: _pct(r.buffer_share(b)))))
         rows.append((f"{label}: replays per slot per task", cells(lambda r, b: _num(r.replays_per_slot(b)))))
+        rows.append(
+            (f"{label}: share of it in each memory batch", cells(lambda r, b: _pct(r.memory_share(b))))
+        )
+        rows.append(
+            (
+                f"{label}: slots per task at the sequence's end",
+                cells(lambda r, b: _num(r.slots_per_task(b), 1)),
+            )
+        )
     rows += [
         (
             "context-model (EMA) updates per task (nu x steps)",
@@ -171,4 +192,6 @@ def ratios_to_paper(reg: Regime) -> dict[str, float]:
     for b, p in zip(reg.buffers, PAPER.buffers):
         out[f"share@{p}"] = reg.buffer_share(b) / PAPER.buffer_share(p)
         out[f"replays@{p}"] = reg.replays_per_slot(b) / PAPER.replays_per_slot(p)
+        out[f"memory_share@{p}"] = reg.memory_share(b) / PAPER.memory_share(p)
+        out[f"slots_per_task@{p}"] = reg.slots_per_task(b) / PAPER.slots_per_task(p)
     return out

@@ -18,6 +18,8 @@ def test_paper_numbers():
     assert PAPER.steps_per_task == 30_000 and PAPER.samples_in_sequence == 48_000 and PAPER.epochs == 20
     assert [round(100 * PAPER.buffer_share(b), 2) for b in PAPER.buffers] == [0.10, 0.42, 1.04]
     assert [PAPER.replays_per_slot(b) for b in PAPER.buffers] == [4800, 1200, 480]
+    assert [PAPER.memory_share(b) for b in PAPER.buffers] == [8 / 50, 8 / 200, 8 / 500]  # 16 / 4 / 1.6 %
+    assert [PAPER.slots_per_task(b) for b in PAPER.buffers] == [12.5, 50, 125]
     assert PAPER.ema_updates == 1500
     assert PAPER.ema_time_constant == pytest.approx(20_000) and PAPER.ema_horizon == pytest.approx(2 / 3)
     assert PAPER.paper_equivalent(200) == pytest.approx(200)
@@ -44,9 +46,19 @@ def test_the_regime_is_within_3x_of_the_paper_but_at_buffer_50_and_the_horizon()
     assert r.buffer_share(8) == 8 / 2016 and r.replays_per_slot(8) == 504
     assert r.replays_per_slot(2) == 504  # a memory batch is the whole buffer: one replay per step at most
     assert r.replays_per_slot(21) == 504 * 8 / 21
+    # what the share of the data costs at 1/24 of the paper's samples: a memory batch is the whole buffer at 2
+    # and 8 slots (the paper's 16 % and 4 %) and 8 of 21 (paper 1.6 %), and a task keeps 0.5 / 2 / 5.25 slots
+    assert [r.memory_share(b) for b in (2, 8, 21)] == [1.0, 1.0, 8 / 21]
+    assert [r.slots_per_task(b) for b in (2, 8, 21)] == [0.5, 2.0, 5.25]
     assert r.ema_updates == 504 and r.alpha == pytest.approx(1 - 1 / (0.1 * 504))
     ratios = ratios_to_paper(r)
-    exceptions = ("replays@50", "ema_horizon")
+    assert ratios["memory_share@200"] == pytest.approx(1 / (8 / 200)) == 25
+    assert ratios["slots_per_task@200"] == pytest.approx(2 / 50)
+    exceptions = (
+        "replays@50",
+        "ema_horizon",
+        *(f"{q}@{p}" for q in ("memory_share", "slots_per_task") for p in PAPER.buffers),
+    )
     assert all(1 / 3 <= v <= 3 for k, v in ratios.items() if k not in exceptions), ratios
     assert ratios["replays@50"] == pytest.approx(504 / 4800)  # needs >= 1,600 steps per task
     # chosen on validation by the teacher's lag behind a student that is still learning (docs/regime.md)
@@ -78,6 +90,8 @@ def test_table_and_cli(capsys):
     md = regime_table({"paper": PAPER, "x": regime_of(build_config("tiny"), (10,))})
     assert "| buffer 1 | 50 (≈ paper 50) | 10 (≈ paper 357) |" in md
     assert "| buffer 3: replays per slot per task | 480 |  |" in md  # unmatched buffers stay empty
+    assert "| buffer 1: share of it in each memory batch | 16.00 % | 80.00 % |" in md  # 8 of 10 slots
+    assert "| buffer 1: slots per task at the sequence's end | 12.5 | 2.5 |" in md
     regime = load_benchmark("regime")
     assert regime.main(["--presets"]) == 0
     out = capsys.readouterr().out
