@@ -44,17 +44,21 @@ class Regime:
         """The buffer as a fraction of all training samples of the sequence."""
         return buffer / self.samples_in_sequence
 
+    def memory_slots(self, buffer: int) -> int:
+        """Slots in one memory batch: ``min(memory_batch_size, buffer)``, drawn without replacement
+        (``ReservoirBuffer.sample``)."""
+        return min(self.memory_batch_size, buffer)
+
     def replays_per_slot(self, buffer: int) -> float:
-        """Times each buffer slot is drawn per task, once the buffer is full: steps x memory batch / buffer
-        (a memory batch is ``min(memory_batch_size, buffer)`` slots without replacement)."""
-        return self.steps_per_task * min(self.memory_batch_size, buffer) / buffer
+        """Times each slot is drawn per task, once the buffer is full: steps x memory batch / buffer."""
+        return self.steps_per_task * self.memory_slots(buffer) / buffer
 
     def memory_share(self, buffer: int) -> float:
-        """The share of the buffer that one memory batch replays, ``min(memory batch, buffer) / buffer``. At 1
+        """The share of the buffer that one memory batch replays, ``memory_slots / buffer``. At 1
         every step replays the same few samples, which the working model then memorises (docs/regime.md,
         2026-12-24); the paper's is 0.016-0.16. With the buffer's share of the data kept, it grows as the
         data shrinks: a scaled benchmark keeps one or the other, not both."""
-        return min(self.memory_batch_size, buffer) / buffer
+        return self.memory_slots(buffer) / buffer
 
     def slots_per_task(self, buffer: int) -> float:
         """Expected stored samples per task at the end of the sequence, ``buffer / tasks``: reservoir sampling
