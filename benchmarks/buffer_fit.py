@@ -21,6 +21,13 @@ triplets: the report lists them, and ``--table`` says whether runs compared on o
 
     python benchmarks/buffer_fit.py runs/table2/monodepthcl-buffer8-seed0
     python benchmarks/buffer_fit.py --table DIR1/buffer_fit.json DIR2/buffer_fit.json   # one line per task
+    python benchmarks/buffer_fit.py --table DIR*/buffer_fit.json --model context --pair er monodepthcl \
+        --teacher
+
+``--model context`` reads the context model instead of the working one (ER's is ContextDepth); ``--teacher``
+adds, per method and buffer, the context minus the working model on the old tasks' three sets: whether the
+teacher the STC pulls towards is better than its student on the stored triplets, on the rest of their tasks,
+or on neither.
 
 Writes ``buffer_fit.json`` and ``buffer_fit.md`` into ``--out`` (default: the run directory).
 """
@@ -116,8 +123,7 @@ def measure(run: Run, data_root: str | None = None) -> dict[str, Any]:
 
 
 def _line(name: str, t: dict[str, Any], model: str = "working") -> str:
-    s = t[model]
-    b, r, e = (s[k]["abs_rel"] for k in SETS)
+    b, r, e = (_abs_rel(t, model, k) for k in SETS)
     return (
         f"| {name} | {t['task']} | {t['slots']} ({len(set(t['triplets']))}) | {b:.3f} | {r:.3f} | {e:.3f} | "
         f"{r - b:+.3f} |"
@@ -149,13 +155,29 @@ def to_markdown(r: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def paired(reports: list[dict[str, Any]], a: str, b: str) -> list[str]:
+def _old(r: dict[str, Any]) -> list[dict[str, Any]]:
+    """The rows of a report's old tasks: every task its buffer holds but the sequence's last."""
+    return [t for t in r["tasks"] if t["task_id"] != len(r["sequence"]) - 1]
+
+
+def _abs_rel(t: dict[str, Any], model: str, key: str) -> float:
+    if model not in t:
+        raise ConfigError(f"--model {model}: the report of task {t['task']} has no {model} model")
+    return t[model][key]["abs_rel"]
+
+
+def _cells(values: dict[str, list[float]]) -> str:
+    return " | ".join(f"{np.mean(v):+.4f} ± {np.std(v):.4f}" for v in values.values())
+
+
+def paired(reports: list[dict[str, Any]], a: str, b: str, model: str = "working") -> list[str]:
     """Per buffer size, method ``b`` minus method ``a`` on the old tasks (every task the buffer holds but the
     sequence's last) of the runs of one seed: per seed the mean over those tasks, then mean ± std over the
-    seeds; and each method's memorisation gap (rest - buffer) alike."""
+    seeds; and each method's memorisation gap (rest - buffer) alike; all of ``model`` (working or context)."""
     by = {(r["method"], r["buffer_size"], r["seed"]): r for r in reports}
+    label = "" if model == "working" else f" ({model} models)"
     lines = [
-        f"| buffer | seeds | {b} - {a}: abs_rel buffer | rest of train | test | rest - buffer, {a} | "
+        f"| buffer | seeds | {b} - {a}{label}: abs_rel buffer | rest of train | test | rest - buffer, {a} | "
         f"rest - buffer, {b} |",
         "|---|---|---|---|---|---|---|",
     ]
@@ -170,37 +192,64 @@ def paired(reports: list[dict[str, Any]], a: str, b: str) -> list[str]:
                 raise ConfigError(
                     f"--pair: the {a} and {b} runs of seed {seed}, buffer {size} hold different triplets"
                 )
-            last = len(ra["sequence"]) - 1
-            old = [(ta, tb) for ta, tb in zip(ra["tasks"], rb["tasks"]) if ta["task_id"] != last]
+            old = list(zip(_old(ra), _old(rb)))
             for k in SETS:
-                diff[k].append(
-                    np.mean([tb["working"][k]["abs_rel"] - ta["working"][k]["abs_rel"] for ta, tb in old])
-                )
+                diff[k].append(np.mean([_abs_rel(tb, model, k) - _abs_rel(ta, model, k) for ta, tb in old]))
             for k, side in (("gap_a", 0), ("gap_b", 1)):
-                gaps = [
-                    t[side]["working"]["rest"]["abs_rel"] - t[side]["working"]["buffer"]["abs_rel"]
-                    for t in old
-                ]
+                gaps = [_abs_rel(t[side], model, "rest") - _abs_rel(t[side], model, "buffer") for t in old]
                 diff[k].append(np.mean(gaps))
-        cells = [f"{np.mean(v):+.4f} ± {np.std(v):.4f}" for v in diff.values()]
-        lines.append(f"| {size} | {', '.join(map(str, seeds))} | " + " | ".join(cells) + " |")
+        lines.append(f"| {size} | {', '.join(map(str, seeds))} | {_cells(diff)} |")
+    return lines
+
+
+def teacher(reports: list[dict[str, Any]]) -> list[str]:
+    """Per method and buffer size, the context minus the working model's abs_rel on the old tasks' buffered
+    triplets, the rest of their training split and their test split (negative: the teacher is better): per
+    run the mean over its old tasks, then mean ± std over the runs (seeds). Runs without a context model are
+    left out."""
+    groups: dict[tuple[str, int], dict[int, list[dict[str, Any]]]] = {}
+    for r in reports:
+        old = _old(r)
+        if old and "context" in old[0]:
+            groups.setdefault((r["method"], r["buffer_size"]), {})[r["seed"]] = old
+    lines = [
+        "| method | buffer | seeds | context - working: abs_rel buffer | rest of train | test |",
+        "|---|---|---|---|---|---|",
+    ]
+    for (method, size), by_seed in sorted(groups.items()):
+        diff = {
+            k: [
+                np.mean([t["context"][k]["abs_rel"] - t["working"][k]["abs_rel"] for t in old])
+                for old in by_seed.values()
+            ]
+            for k in SETS
+        }
+        lines.append(f"| {method} | {size} | {', '.join(map(str, sorted(by_seed)))} | {_cells(diff)} |")
     return lines
 
 
 def table_main(argv: list[str]) -> int:
-    """``--table REPORT.json ...``: one line per run and task (working model), for every seed whether the runs
-    of that seed hold the same triplets, and with ``--pair A B`` the paired differences (:func:`paired`)."""
+    """``--table REPORT.json ...``: one line per run and task (of ``--model``), for every seed whether the
+    runs of that seed hold the same triplets, with ``--pair A B`` the paired differences (:func:`paired`) and
+    with ``--teacher`` the context minus the working model (:func:`teacher`)."""
     p = argparse.ArgumentParser(prog="buffer_fit.py --table")
     p.add_argument("reports", nargs="+", help="buffer_fit.json files")
     p.add_argument("--pair", nargs=2, metavar=("A", "B"), help="methods to compare, e.g. er monodepthcl")
+    p.add_argument(
+        "--model", choices=("working", "context"), default="working", help="the model of the lines"
+    )
+    p.add_argument("--teacher", action="store_true", help="add the context - working model table")
     args = p.parse_args(argv)
     lines, held, reports = list(HEAD), {}, []
     for path in map(Path, args.reports):
         try:
             r = json.loads(path.read_text())
-            rows = [_line(path.parent.name, t) for t in r["tasks"]]
+            rows = [_line(path.parent.name, t, args.model) for t in r["tasks"]]
             key = (r["seed"], r["buffer_size"])
             r["sequence"], r["method"]  # a report, or a KeyError
+        except ConfigError as err:
+            print(f"error: {path}: {err}", file=sys.stderr)
+            return 2
         except (OSError, ValueError, KeyError, TypeError) as exc:
             print(f"error: {path}: not a readable buffer_fit report ({exc})", file=sys.stderr)
             return 2
@@ -215,10 +264,12 @@ def table_main(argv: list[str]) -> int:
         lines.append(f"seed {seed}, buffer {size}: {verdict}" + (f" ({n} runs)" if n > 1 else ""))
     if args.pair:
         try:
-            lines += ["", *paired(reports, *args.pair)]
+            lines += ["", *paired(reports, *args.pair, model=args.model)]
         except ConfigError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
+    if args.teacher:
+        lines += ["", *teacher(reports)]
     print("\n".join(lines))
     return 0
 

@@ -131,3 +131,50 @@ def test_er_and_monodepthcl_of_one_seed_hold_the_same_triplets(tmp_path, monkeyp
     files = [str(tmp_path / m / "buffer_fit.json") for m in ("er", "monodepthcl")]
     assert bf.main(["--table", *files, "--pair", "er", "monodepthcl"]) == 0
     assert capsys.readouterr().out.splitlines()[-1].startswith(f"| {er['buffer_size']} | 0 | ")
+
+
+def _with_context(report: dict, shift: tuple[float, float, float]) -> dict:
+    """``report`` with a context model whose abs_rel is the working model's plus ``shift`` (buffer, rest,
+    test) on every task."""
+    for t in report["tasks"]:
+        t["context"] = {
+            k: {"abs_rel": t["working"][k]["abs_rel"] + d, "a1": 0.5} for k, d in zip(bf.SETS, shift)
+        }
+    return report
+
+
+def test_teacher_gap_by_hand_leaves_the_last_task_and_runs_without_context_out():
+    reports = [
+        _with_context(_report("er", 0, (0.10, 0.20), 0.9), (-0.02, 0.01, 0.03)),
+        _with_context(_report("er", 1, (0.10, 0.20), 0.9), (-0.04, 0.03, 0.01)),
+        _report("nct", 0, (0.1, 0.2), 0.9),  # no context model: left out
+    ]
+    reports[0]["tasks"][1]["context"]["test"]["abs_rel"] = 5.0  # the last task: not an old one
+    lines = bf.teacher(reports)
+    assert lines[2:] == ["| er | 2 | 0, 1 | -0.0300 ± 0.0100 | +0.0200 ± 0.0100 | +0.0200 ± 0.0100 |"]
+
+
+def test_the_context_model_lines_and_pairs(tmp_path, capsys):
+    er = _with_context(_report("er", 0, (0.10, 0.20), 0.9), (0.0, 0.0, 0.0))
+    mdcl = _with_context(_report("monodepthcl", 0, (0.08, 0.22), 0.1), (0.01, 0.02, 0.0))
+    files = []
+    for r in (er, mdcl):
+        (tmp_path / r["method"]).mkdir()
+        files.append(str(tmp_path / r["method"] / "buffer_fit.json"))
+        (tmp_path / r["method"] / "buffer_fit.json").write_text(json.dumps(r))
+    assert bf.main(["--table", *files, "--model", "context", "--pair", "er", "monodepthcl", "--teacher"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert (
+        out[4] == "| monodepthcl | a | 1 (1) | 0.090 | 0.240 | 0.300 | +0.150 |"
+    )  # context = working + shift
+    pair = next(i for i, line in enumerate(out) if "(context models)" in line)
+    # context: monodepthcl (0.09, 0.24, 0.30) - er (0.10, 0.20, 0.30) on the old task; gaps 0.10 and 0.15
+    assert out[pair + 2] == (
+        "| 2 | 0 | -0.0100 ± 0.0000 | +0.0400 ± 0.0000 | +0.0000 ± 0.0000 | +0.1000 ± 0.0000 | "
+        "+0.1500 ± 0.0000 |"
+    )
+    assert out[-1] == "| monodepthcl | 2 | 0 | +0.0100 ± 0.0000 | +0.0200 ± 0.0000 | +0.0000 ± 0.0000 |"
+    del mdcl["tasks"][0]["context"]
+    (tmp_path / "monodepthcl" / "buffer_fit.json").write_text(json.dumps(mdcl))
+    assert bf.main(["--table", *files, "--model", "context"]) == 2
+    assert "has no context model" in capsys.readouterr().err
