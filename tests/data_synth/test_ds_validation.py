@@ -21,7 +21,12 @@ BEFORE_VAL = {
     "nyuv2/train/seq_0000.npz": "1be2c66ea6195cdfd10940c6124a59a57a87f3c9211c3ded4b9b6c0c7fc7edd4",
     "nyuv2/train/seq_0001.npz": "f75874357893f83999794370c943c32ba461af0b6df2d004bb8ab2235bcedd7e",
 }
-BEFORE_VAL_PLATFORM = "numpy 2.4.6, opencv 5.1.0, x86_64, AVX2"
+#: Where the digests were recorded (AVX2), and where they have been seen to hold as well (an AVX-512 EPYC,
+#: 2026-12-24); on any other platform the test skips (float32 transcendentals and OpenCV may round otherwise).
+BEFORE_VAL_PLATFORMS = (
+    "numpy 2.4.6, opencv 5.1.0, x86_64, AVX2",
+    "numpy 2.4.6, opencv 5.1.0, x86_64, AVX512_SKX",
+)
 
 
 @pytest.fixture(scope="module")
@@ -65,8 +70,8 @@ def test_val_scenes_are_their_own(roots):
 
 
 def test_train_and_test_unchanged_since_before_val(roots):
-    if _platform() != BEFORE_VAL_PLATFORM:
-        pytest.skip(f"digests recorded with {BEFORE_VAL_PLATFORM}, this is {_platform()}")
+    if _platform() not in BEFORE_VAL_PLATFORMS:
+        pytest.skip(f"digests checked on {' and '.join(BEFORE_VAL_PLATFORMS)}, this is {_platform()}")
     _, _, m1, r1 = roots
     got = {
         f"{d}/{rel}": digest(load_sequence(r1 / d / rel))
